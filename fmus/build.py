@@ -1,0 +1,307 @@
+"""Build the project's FMUs with pythonfmu and make their modelDescription a good FMI citizen.
+
+Each FMU is built in its own process (pythonfmu imports the slave script, and Python's module cache is shared by
+everything in a process). The core package of each FMU is staged under a name unique to that FMU
+(``ifntsm_plant``, ...) so that several of our FMUs, or ours and someone else's, can live in one host process
+without picking up each other's modules (``/work/shared/fmi-notes.md``: one module cache for every FMU).
+
+After pythonfmu writes the FMU, :func:`postprocess_model_description` adds what pythonfmu leaves out and
+``fmpy validate`` asks for: units with ``<UnitDefinitions>``, a description on every variable, ``discrete``
+variability for Integer/Boolean signals, real output ``dependencies`` and ``<InitialUnknowns>``.
+
+Command line::
+
+    python -m fmus.build --dest build/fmus            # all four FMUs, in parallel processes
+    python -m fmus.build --dest build/fmus plant      # one of them
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib.util
+import inspect
+import os
+import shutil
+import subprocess
+import sys
+import tempfile
+import zipfile
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from xml.etree import ElementTree as ET
+
+HERE = Path(__file__).resolve().parent
+REPO = HERE.parent
+
+
+@dataclass(frozen=True)
+class FmuSpec:
+    """Where an FMU's sources live and what it is called."""
+
+    folder: str  # folder under fmus/ with the core modules and slave.py
+    package: str  # unique name of the bundled core package
+    model_identifier: str  # slave class name = FMU file name
+
+
+FMUS: dict[str, FmuSpec] = {
+    "plant": FmuSpec("plant", "ifntsm_plant", "BwbAircraft"),
+    "controller": FmuSpec("controller", "ifntsm_controller", "IfntsmController"),
+    "eso": FmuSpec("eso", "ifntsm_eso", "NonlinearEso"),
+    "command": FmuSpec("command", "ifntsm_command", "AttitudeCommand"),
+}
+
+# FMI unit name -> SI base-unit exponents (kg, m, s, A, K, mol, cd, rad), for <UnitDefinitions>.
+UNITS: dict[str, dict[str, int]] = {
+    "rad": {"rad": 1},
+    "rad/s": {"rad": 1, "s": -1},
+    "rad/s2": {"rad": 1, "s": -2},
+    "1/rad": {"rad": -1},
+    "1/s": {"s": -1},
+    "1/s2": {"s": -2},
+    "1/s3": {"s": -3},
+    "s": {"s": 1},
+    "m": {"m": 1},
+    "m2": {"m": 2},
+    "m/s": {"m": 1, "s": -1},
+    "m/s2": {"m": 1, "s": -2},
+    "kg": {"kg": 1},
+    "kg/m3": {"kg": 1, "m": -3},
+    "kg.m2": {"kg": 1, "m": 2},
+    "N": {"kg": 1, "m": 1, "s": -2},
+    "N.m": {"kg": 1, "m": 2, "s": -2},
+    "Pa": {"kg": 1, "m": -1, "s": -2},
+    "K": {"K": 1},
+    "K/m": {"K": 1, "m": -1},
+    "J/(kg.K)": {"m": 2, "s": -2, "K": -1},
+}
+
+
+class BuildError(RuntimeError):
+    """An FMU could not be built or its modelDescription is not valid."""
+
+
+# --------------------------------------------------------------------------------------------- staging
+
+
+def stage_sources(spec: FmuSpec, stage: Path) -> Path:
+    """Copy the FMU's core modules into ``stage/<package>/`` and its slave into ``stage/<package>_slave.py``."""
+    src = HERE / spec.folder
+    pkg = stage / spec.package
+    pkg.mkdir(parents=True)
+    for f in sorted(src.glob("*.py")):
+        if f.name != "slave.py":
+            shutil.copy2(f, pkg / f.name)
+    if not (pkg / "__init__.py").exists():
+        (pkg / "__init__.py").write_text("")
+    shutil.copy2(HERE / "fmi_support.py", pkg / "fmi_support.py")
+    script = stage / f"{spec.package}_slave.py"
+    shutil.copy2(src / "slave.py", script)
+    return script
+
+
+def load_slave_class(script: Path):
+    """Import a slave script in this process and return its pythonfmu slave class."""
+    from pythonfmu import Fmi2Slave
+
+    sys.path.insert(0, str(script.parent))
+    spec = importlib.util.spec_from_file_location(script.stem, script)
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[script.stem] = module
+    spec.loader.exec_module(module)
+    classes = [
+        c
+        for _, c in inspect.getmembers(module, inspect.isclass)
+        if issubclass(c, Fmi2Slave) and c is not Fmi2Slave and c.__module__ == module.__name__
+    ]
+    if len(classes) != 1:
+        raise BuildError(f"{script}: expected exactly one Fmi2Slave subclass, found {len(classes)}")
+    return classes[0]
+
+
+# ------------------------------------------------------------------------------------ post-processing
+
+
+def _unit_definitions(units: Sequence[str]) -> ET.Element:
+    node = ET.Element("UnitDefinitions")
+    for name in sorted(set(units)):
+        if name not in UNITS:
+            raise BuildError(f"unit {name!r} is not in fmus.build.UNITS; add its base units there")
+        unit = ET.SubElement(node, "Unit", name=name)
+        ET.SubElement(unit, "BaseUnit", {k: str(v) for k, v in UNITS[name].items()})
+    return node
+
+
+def postprocess_model_description(xml: bytes, variables: Sequence, model_description: str | None = None) -> bytes:
+    """Complete pythonfmu's modelDescription from the slave's :class:`~fmus.fmi_support.Var` list.
+
+    Parameters
+    ----------
+    xml : bytes
+        modelDescription.xml as pythonfmu wrote it.
+    variables : sequence of Var
+        The slave's declared interface (``VARIABLES``); every ScalarVariable must appear in it.
+    """
+    root = ET.fromstring(xml)
+    by_name = {v.name: v for v in variables}
+    if model_description:
+        root.set("description", model_description)
+    model_vars = root.find("ModelVariables")
+    index_of: dict[str, int] = {}
+    for i, sv in enumerate(model_vars.findall("ScalarVariable"), start=1):
+        name = sv.get("name")
+        index_of[name] = i
+        var = by_name.get(name)
+        if var is None:
+            raise BuildError(f"variable {name!r} is registered but not declared in VARIABLES")
+        sv.set("description", var.description)
+        sv.set("variability", var.resolved_variability())
+        if var.causality == "parameter":
+            sv.attrib.pop("initial", None)
+        type_node = sv[0]
+        if type_node.tag == "Real" and var.unit:
+            type_node.set("unit", var.unit)
+    used_units = [v.unit for v in variables if v.unit and v.kind is float]
+    if used_units:
+        pos = list(root).index(root.find("CoSimulation")) + 1
+        root.insert(pos, _unit_definitions(used_units))
+    _write_model_structure(root, variables, index_of)
+    ET.indent(root)
+    return ET.tostring(root, encoding="UTF-8", xml_declaration=True)
+
+
+def _write_model_structure(root: ET.Element, variables: Sequence, index_of: dict[str, int]) -> None:
+    structure = root.find("ModelStructure")
+    for child in list(structure):
+        structure.remove(child)
+    outputs = [v for v in variables if v.causality == "output"]
+    if not outputs:
+        return
+    node = ET.SubElement(structure, "Outputs")
+    for v in outputs:
+        attrib = {"index": str(index_of[v.name])}
+        if v.depends_on is not None:
+            attrib["dependencies"] = " ".join(str(index_of[n]) for n in v.depends_on)
+            attrib["dependenciesKind"] = " ".join("dependent" for _ in v.depends_on)
+            if not v.depends_on:
+                del attrib["dependenciesKind"]
+        ET.SubElement(node, "Unknown", attrib)
+    init = ET.SubElement(structure, "InitialUnknowns")
+    for v in outputs:
+        ET.SubElement(init, "Unknown", {"index": str(index_of[v.name])})
+
+
+def rewrite_fmu(fmu: Path, transform) -> None:
+    """Replace modelDescription.xml inside ``fmu`` by ``transform(old_bytes)``, keeping every other entry."""
+    tmp = fmu.with_suffix(".tmp")
+    with zipfile.ZipFile(fmu) as zin, zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED) as zout:
+        for item in zin.infolist():
+            data = zin.read(item.filename)
+            if item.filename == "modelDescription.xml":
+                data = transform(data)
+            zout.writestr(item, data)
+    tmp.replace(fmu)
+
+
+def validate_built_fmu(fmu: Path) -> None:
+    """Raise :class:`BuildError` listing every problem fmpy's validator and the FMI 2.0 XSD find."""
+    from fmpy.validation import validate_fmu
+
+    problems = validate_fmu(str(fmu))
+    if problems:
+        raise BuildError(f"{fmu.name}: modelDescription has problems:\n  " + "\n  ".join(problems))
+
+
+# ------------------------------------------------------------------------------------------ building
+
+
+def build_script(script: Path, dest: Path, project_files: Sequence[Path] = ()) -> Path:
+    """Build one slave script into ``dest/<ModelIdentifier>.fmu`` in *this* process, post-process, validate."""
+    from pythonfmu import FmuBuilder
+
+    cls = load_slave_class(script)
+    variables = getattr(cls, "VARIABLES", None)
+    if variables is None:
+        raise BuildError(f"{script}: slave class {cls.__name__} has no VARIABLES list")
+    dest.mkdir(parents=True, exist_ok=True)
+    fmu = Path(
+        FmuBuilder.build_FMU(
+            script,
+            dest=dest,
+            project_files=[str(p) for p in project_files],
+            needsExecutionTool=False,
+            canGetAndSetFMUstate=True,
+            canSerializeFMUstate=True,
+            canHandleVariableCommunicationStepSize=True,
+        )
+    )
+    doc = (inspect.getdoc(cls) or "").split("\n\n")[0].replace("\n", " ") or None
+    rewrite_fmu(fmu, lambda xml: postprocess_model_description(xml, variables, doc))
+    validate_built_fmu(fmu)
+    return fmu
+
+
+def build_one_here(name: str, dest: Path) -> Path:
+    """Stage and build the project FMU ``name`` in this process (use :func:`build_fmus` from other code)."""
+    spec = FMUS[name]
+    with tempfile.TemporaryDirectory(prefix=f"stage_{name}_") as tmp:
+        stage = Path(tmp)
+        script = stage_sources(spec, stage)
+        fmu = build_script(script, stage / "out", [stage / spec.package])
+        target = dest / f"{spec.model_identifier}.fmu"
+        dest.mkdir(parents=True, exist_ok=True)
+        shutil.move(str(fmu), target)
+    return target
+
+
+def build_fmus(dest: Path, names: Sequence[str] | None = None, jobs: int = 4) -> dict[str, Path]:
+    """Build project FMUs, each in its own Python process, into ``dest``; return name -> path.
+
+    Raises :class:`BuildError` with every failing FMU's message.
+    """
+    names = list(names or FMUS)
+    unknown = [n for n in names if n not in FMUS]
+    if unknown:
+        raise BuildError(f"unknown FMU(s) {unknown}; choose from {sorted(FMUS)}")
+    dest = Path(dest).resolve()
+    env = dict(os.environ, PYTHONPATH=str(REPO) + os.pathsep + os.environ.get("PYTHONPATH", ""))
+    procs = {}
+    errors = []
+    pending = list(names)
+    while pending or procs:
+        while pending and len(procs) < max(1, jobs):
+            n = pending.pop(0)
+            cmd = [sys.executable, "-m", "fmus.build", "--in-process", "--dest", str(dest), n]
+            procs[n] = subprocess.Popen(cmd, env=env, cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
+        n, p = next(iter(procs.items()))
+        out, _ = p.communicate()
+        del procs[n]
+        if p.returncode != 0:
+            lines = out.decode(errors="replace").strip().splitlines()
+            errors.append(f"{n}: " + (lines[-1] if lines else f"exit code {p.returncode}"))
+    if errors:
+        raise BuildError("FMU build failed:\n  " + "\n  ".join(errors))
+    return {n: dest / f"{FMUS[n].model_identifier}.fmu" for n in names}
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="python -m fmus.build", description=__doc__.split("\n\n")[0])
+    parser.add_argument("names", nargs="*", help=f"FMUs to build (default all: {', '.join(FMUS)})")
+    parser.add_argument("--dest", type=Path, default=REPO / "build" / "fmus", help="output folder")
+    parser.add_argument("--in-process", action="store_true", help=argparse.SUPPRESS)
+    args = parser.parse_args(argv)
+    try:
+        if args.in_process:
+            for n in args.names:
+                build_one_here(n, args.dest.resolve())
+        else:
+            for n, path in build_fmus(args.dest, args.names or None).items():
+                print(f"built {path}")
+    except BuildError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 1
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,129 @@
+"""Shared helpers for the pythonfmu slave classes of this project.
+
+This module is bundled *into* every FMU (the builder copies it into the FMU's uniquely named core package), so it
+imports only the standard library and pythonfmu's own runtime, which pythonfmu embeds in each FMU.
+
+A slave declares its interface once, as a list of :class:`Var`. :func:`register_variables` turns that list into
+pythonfmu variables, and the builder (``fmus.build``) reads the same list to write units, descriptions,
+variabilities and dependencies into the modelDescription, so the two can never drift apart.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections.abc import Iterable, Sequence
+from dataclasses import dataclass
+
+from pythonfmu import Boolean, Fmi2Causality, Fmi2Variability, Integer, Real
+from pythonfmu.enums import Fmi2Status
+
+_TYPES = {float: Real, int: Integer, bool: Boolean}
+
+
+@dataclass(frozen=True)
+class Var:
+    """One FMU variable.
+
+    Attributes
+    ----------
+    name : str
+        Flat snake_case name; also the slave attribute that holds the value.
+    causality : str
+        ``"parameter"``, ``"input"`` or ``"output"``.
+    unit : str
+        FMI unit name (``"rad"``, ``"N.m"``, ``"kg.m2"``, ...); ``""`` for dimensionless.
+    description : str
+        One line that a user of another tool understands; cite the paper's equation where it has one.
+    kind : type
+        ``float``, ``int`` or ``bool``.
+    variability : str or None
+        ``"fixed"``/``"tunable"`` for parameters (default fixed); inputs and outputs default to ``continuous``
+        for Real and ``discrete`` for Integer/Boolean.
+    depends_on : tuple of str or None
+        Outputs only: the inputs this output depends on directly within a step. ``()`` means none (a state
+        output); ``None`` means "every input" (the FMI default).
+    """
+
+    name: str
+    causality: str
+    unit: str
+    description: str
+    kind: type = float
+    variability: str | None = None
+    depends_on: tuple[str, ...] | None = ()
+
+    def resolved_variability(self) -> str:
+        if self.variability is not None:
+            return self.variability
+        if self.causality == "parameter":
+            return "fixed"
+        return "continuous" if self.kind is float else "discrete"
+
+
+def parameter_vars(params_class: type, *, tunable: Iterable[str] = ()) -> list[Var]:
+    """Parameter variables from a frozen dataclass whose fields carry ``metadata={"unit", "description"}``."""
+    tunable = set(tunable)
+    out = []
+    for f in dataclasses.fields(params_class):
+        kind = {"float": float, "int": int, "bool": bool}.get(f.type, f.type) if isinstance(f.type, str) else f.type
+        out.append(
+            Var(
+                f.name,
+                "parameter",
+                f.metadata.get("unit", ""),
+                f.metadata["description"],
+                kind=kind,
+                variability="tunable" if f.name in tunable else "fixed",
+            )
+        )
+    return out
+
+
+def register_variables(slave, variables: Sequence[Var]) -> None:
+    """Register every :class:`Var` on a pythonfmu slave; the slave attribute of the same name holds the value."""
+    for v in variables:
+        if not hasattr(slave, v.name):
+            raise AttributeError(f"{type(slave).__name__}: attribute {v.name!r} must be set before registering")
+        cls = _TYPES[v.kind]
+        slave.register_variable(
+            cls(
+                v.name,
+                causality=getattr(Fmi2Causality, v.causality),
+                variability=getattr(Fmi2Variability, v.resolved_variability()),
+                description=v.description,
+            )
+        )
+
+
+def params_from_slave(slave, params_class: type):
+    """Build the frozen parameter dataclass from the slave's current attribute values (at exit_initialization)."""
+    values = {}
+    for f in dataclasses.fields(params_class):
+        value = getattr(slave, f.name)
+        kind = f.type if not isinstance(f.type, str) else {"float": float, "int": int, "bool": bool}.get(f.type)
+        values[f.name] = kind(value) if kind in (float, int, bool) else value
+    return params_class(**values)
+
+
+def check_finite(names: Sequence[str], values: Sequence[float]) -> str | None:
+    """Name of the first non-finite value, or None when all are finite."""
+    for name, value in zip(names, values):
+        if not math.isfinite(value):
+            return name
+    return None
+
+
+def log_error(slave, message: str) -> None:
+    """Log an error through the FMI logger (``%`` escaped: pythonfmu treats the message as a format string)."""
+    slave.log(message.replace("%", "%%"), Fmi2Status.error)
+
+
+class ParameterError(ValueError):
+    """Invalid FMU parameters; the message lists every problem, one per line."""
+
+
+def raise_if_problems(component: str, problems: Sequence[str]) -> None:
+    """Raise :class:`ParameterError` naming every bad parameter at once (empty ``problems``: nothing happens)."""
+    if problems:
+        raise ParameterError(f"{component}: invalid parameters: " + "; ".join(problems))

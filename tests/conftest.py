@@ -1,0 +1,23 @@
+"""Shared fixtures: FMUs are built once per test session into a temporary folder, each in its own process."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from fmus.build import build_fmus
+
+
+@pytest.fixture(scope="session")
+def build_fmu(tmp_path_factory):
+    """``build_fmu("plant") -> Path`` of the built FMU; builds on first use and caches for the session."""
+    dest = tmp_path_factory.mktemp("fmus")
+    cache: dict[str, Path] = {}
+
+    def _build(name: str) -> Path:
+        if name not in cache:
+            cache[name] = build_fmus(dest, [name])[name]
+        return cache[name]
+
+    return _build
