@@ -18,6 +18,7 @@ Command line::
 from __future__ import annotations
 
 import argparse
+import hashlib
 import importlib.util
 import inspect
 import os
@@ -25,6 +26,7 @@ import shutil
 import subprocess
 import sys
 import tempfile
+import uuid
 import zipfile
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -191,16 +193,40 @@ def _write_model_structure(root: ET.Element, variables: Sequence, index_of: dict
         ET.SubElement(init, "Unknown", {"index": str(index_of[v.name])})
 
 
+ZIP_DATE = (1980, 1, 1, 0, 0, 0)  # fixed entry dates: the same sources give the same bytes
+
+
+def write_reproducible_zip(path: Path, entries: dict[str, bytes]) -> None:
+    """Write ``entries`` (archive name -> bytes) sorted by name, with fixed dates and permissions."""
+    tmp = path.with_name(path.name + ".tmp")
+    with zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED) as zout:
+        for name in sorted(entries):
+            info = zipfile.ZipInfo(name, date_time=ZIP_DATE)
+            info.compress_type = zipfile.ZIP_DEFLATED
+            info.external_attr = 0o644 << 16
+            zout.writestr(info, entries[name])
+    tmp.replace(path)
+
+
 def rewrite_fmu(fmu: Path, transform) -> None:
-    """Replace modelDescription.xml inside ``fmu`` by ``transform(old_bytes)``, keeping every other entry."""
-    tmp = fmu.with_suffix(".tmp")
-    with zipfile.ZipFile(fmu) as zin, zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED) as zout:
-        for item in zin.infolist():
-            data = zin.read(item.filename)
-            if item.filename == "modelDescription.xml":
-                data = transform(data)
-            zout.writestr(item, data)
-    tmp.replace(fmu)
+    """Replace modelDescription.xml inside ``fmu`` by ``transform(old_bytes)``, keeping every other entry.
+
+    The guid becomes a hash of the FMU's content and the generation date is dropped, so that rebuilding the
+    same sources gives a byte-identical FMU (models.ssp is rebuilt, not committed).
+    """
+    with zipfile.ZipFile(fmu) as zin:
+        entries = {i.filename: zin.read(i.filename) for i in zin.infolist() if not i.is_dir()}
+    xml = transform(entries.pop("modelDescription.xml"))
+    root = ET.fromstring(xml)
+    root.attrib.pop("generationDateAndTime", None)
+    root.set("guid", "")
+    digest = hashlib.sha256()
+    for name in sorted(entries):
+        digest.update(name.encode() + b"\0" + entries[name])
+    digest.update(ET.tostring(root))
+    root.set("guid", "{" + str(uuid.UUID(digest.hexdigest()[:32])) + "}")
+    entries["modelDescription.xml"] = ET.tostring(root, encoding="UTF-8", xml_declaration=True)
+    write_reproducible_zip(fmu, entries)
 
 
 def validate_built_fmu(fmu: Path) -> None:
