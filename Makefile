@@ -13,7 +13,7 @@ $(STAMP): pyproject.toml
 	touch $(STAMP)
 
 build: $(STAMP)
-	$(PY) -m fmus.build --dest build/fmus
+	$(PY) -m fmus.build --dest build/fmus --ssp models.ssp
 
 run: build
 	$(PY) -m orchestrator run models.ssp --scenario uncertain_plus --output results/run.csv --plot

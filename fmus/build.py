@@ -13,6 +13,7 @@ Command line::
 
     python -m fmus.build --dest build/fmus            # all four FMUs, in parallel processes
     python -m fmus.build --dest build/fmus plant      # one of them
+    python -m fmus.build --dest build/fmus --ssp models.ssp   # all four, then pack models.ssp
 """
 
 from __future__ import annotations
@@ -310,10 +311,33 @@ def build_fmus(dest: Path, names: Sequence[str] | None = None, jobs: int = 4) ->
     return {n: dest / f"{FMUS[n].model_identifier}.fmu" for n in names}
 
 
+SSP_SOURCE = REPO / "ssp"
+
+
+def pack_ssp(fmus: dict[str, Path], out: Path, source: Path = SSP_SOURCE) -> Path:
+    """Pack ``source/SystemStructure.ssd``, ``source/resources/*.ssv`` and the built FMUs into ``out`` (.ssp).
+
+    The archive is byte-reproducible (sorted entries, fixed dates), so rebuilding gives the same file.
+    """
+    ssd = source / "SystemStructure.ssd"
+    if not ssd.is_file():
+        raise BuildError(f"{ssd}: missing; it is the committed source of models.ssp")
+    entries = {"SystemStructure.ssd": ssd.read_bytes()}
+    for ssv in sorted((source / "resources").glob("*.ssv")):
+        entries[f"resources/{ssv.name}"] = ssv.read_bytes()
+    for path in fmus.values():
+        entries[f"resources/{Path(path).name}"] = Path(path).read_bytes()
+    out = Path(out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    write_reproducible_zip(out, entries)
+    return out
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m fmus.build", description=__doc__.split("\n\n")[0])
     parser.add_argument("names", nargs="*", help=f"FMUs to build (default all: {', '.join(FMUS)})")
     parser.add_argument("--dest", type=Path, default=REPO / "build" / "fmus", help="output folder")
+    parser.add_argument("--ssp", type=Path, help="also pack the SSP (e.g. models.ssp) from ssp/ and the FMUs")
     parser.add_argument("--in-process", action="store_true", help=argparse.SUPPRESS)
     args = parser.parse_args(argv)
     try:
@@ -321,8 +345,13 @@ def main(argv: Sequence[str] | None = None) -> int:
             for n in args.names:
                 build_one_here(n, args.dest.resolve())
         else:
-            for n, path in build_fmus(args.dest, args.names or None).items():
+            built = build_fmus(args.dest, args.names or None)
+            for path in built.values():
                 print(f"built {path}")
+            if args.ssp:
+                if set(built) != set(FMUS):
+                    raise BuildError("--ssp needs all FMUs: do not name a subset")
+                print(f"packed {pack_ssp(built, args.ssp)}")
     except BuildError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 1
