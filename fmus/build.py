@@ -34,6 +34,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from xml.etree import ElementTree as ET
 
+from fmus.elfpatch import disable_pythonfmu_exit_hook
+
 HERE = Path(__file__).resolve().parent
 REPO = HERE.parent
 
@@ -217,6 +219,9 @@ def rewrite_fmu(fmu: Path, transform) -> None:
     """
     with zipfile.ZipFile(fmu) as zin:
         entries = {i.filename: zin.read(i.filename) for i in zin.infolist() if not i.is_dir()}
+    for name in entries:
+        if name.startswith("binaries/linux64/") and name.endswith(".so"):
+            entries[name] = disable_pythonfmu_exit_hook(entries[name])
     xml = transform(entries.pop("modelDescription.xml"))
     root = ET.fromstring(xml)
     root.attrib.pop("generationDateAndTime", None)
