@@ -123,7 +123,27 @@ class ParameterError(ValueError):
     """Invalid FMU parameters; the message lists every problem, one per line."""
 
 
-def raise_if_problems(component: str, problems: Sequence[str]) -> None:
-    """Raise :class:`ParameterError` naming every bad parameter at once (empty ``problems``: nothing happens)."""
+def pin_before_raise(slave) -> None:
+    """Call right before raising out of a pythonfmu hook on purpose: the failed instance must stay intact.
+
+    pythonfmu 0.7.0's C++ error handler releases its references to the slave instance, its class and its log
+    queue, and ``fmi2FreeInstance`` releases them a second time (``PySlaveInstance::handle_py_exception``
+    and the destructor both call ``cleanPyObject``), which frees live objects: a later garbage collection
+    segfaults the host process. One extra reference to each of the three balances that; if the host (as
+    FMI 2.0 requires after fmi2Fatal) never frees the instance, they merely stay allocated.
+    """
+    import ctypes
+
+    for obj in (slave, type(slave), slave.log_queue):
+        ctypes.pythonapi.Py_IncRef(ctypes.py_object(obj))
+
+
+def raise_if_problems(component: str, problems: Sequence[str], slave=None) -> None:
+    """Raise :class:`ParameterError` naming every bad parameter at once (empty ``problems``: nothing happens).
+
+    Pass the pythonfmu ``slave`` when raising out of one of its hooks (see :func:`pin_before_raise`).
+    """
     if problems:
+        if slave is not None:
+            pin_before_raise(slave)
         raise ParameterError(f"{component}: invalid parameters: " + "; ".join(problems))

@@ -1,0 +1,130 @@
+"""Sliding surfaces of the paper, eqs. (11)-(12), and the surface dynamics that laws (15)/(20) invert.
+
+All quantities here are per channel and in *scaled* error units (``e_s = error_scale * e``, see
+``docs/controller.md``): the functions do not know about units, the law module does the scaling.
+
+With h, g, m, n positive odd and 2 > h/g > 1, m > n, every power below is real and finite at 0:
+``e^(h/g)``, ``e^(mh/ng)``, ``e_dot^(h/g)`` and ``e_dot^(2-h/g)`` are odd roots (sign kept), while the
+derivative factors ``e^(h/g-1)`` (Q2), ``e^(mh/ng-1)`` (Q3) and ``e_dot^(h/g-1)`` (Q1) have even numerators
+and are ``|x|^p`` with p > 0.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from math import copysign
+
+
+@dataclass(frozen=True, slots=True)
+class SurfaceGains:
+    """Constants of one sliding surface, derived once from the parameters by :func:`surface_gains`.
+
+    Attributes
+    ----------
+    alpha, gamma : float
+        Effective gains of e^(h/g) and e^(mh/ng) (0 where the chosen law has no such term).
+    inv_beta : float
+        1/beta, gain of e_dot^(h/g).
+    p, q, p_rate : float
+        Exponents h/g, mh/ng and 2 - h/g.
+    k_lin, k_q2, k_q3 : float
+        Law coefficients beta g/h, alpha beta, beta gamma m/n of eq. (15).
+    k_reach : float
+        h/(beta g), factor of the reaching law (14).
+    """
+
+    alpha: float
+    gamma: float
+    inv_beta: float
+    p: float
+    q: float
+    p_rate: float
+    k_lin: float
+    k_q2: float
+    k_q3: float
+    k_reach: float
+
+
+def surface_gains(law: int, alpha: float, beta: float, gamma: float, h: int, g: int, m: int, n: int) -> SurfaceGains:
+    """Surface constants for law 0 (NTSM, eq. 11), 1 (FNTSM: eq. 12 with gamma = 0) or 2 (IFNTSM, eq. 12).
+
+    NTSM has neither the alpha nor the gamma term (eq. 11 has only beta), so both are zeroed for law 0.
+    """
+    alpha_eff = alpha if law >= 1 else 0.0
+    gamma_eff = gamma if law == 2 else 0.0
+    return SurfaceGains(
+        alpha=alpha_eff,
+        gamma=gamma_eff,
+        inv_beta=1.0 / beta,
+        p=h / g,
+        q=(m * h) / (n * g),
+        p_rate=2.0 - h / g,
+        k_lin=beta * g / h,
+        k_q2=alpha_eff * beta,
+        k_q3=beta * gamma_eff * m / n,
+        k_reach=h / (beta * g),
+    )
+
+
+def sliding_surface(e: float, e_dot: float, sg: SurfaceGains) -> float:
+    """Sliding variable s of eq. (12), or of eq. (11) when alpha = gamma = 0.
+
+    s = e + gamma e^(mh/ng) + alpha e^(h/g) + (1/beta) e_dot^(h/g), with e, e_dot the scaled tracking error
+    and its rate (floats).
+    """
+    ae = abs(e)
+    return (
+        e
+        + copysign(sg.gamma * ae**sg.q, e)
+        + copysign(sg.alpha * ae**sg.p, e)
+        + copysign(sg.inv_beta * abs(e_dot) ** sg.p, e_dot)
+    )
+
+
+def surface_rate(e: float, e_dot: float, e_ddot: float, sg: SurfaceGains) -> float:
+    """ds/dt along a trajectory, as in the proof of Theorem 1.
+
+    ds/dt = e_dot + gamma (mh/ng) Q3 e_dot + alpha (h/g) Q2 e_dot + (h/(beta g)) Q1 e_ddot, with e, e_dot,
+    e_ddot the scaled error and its first two time derivatives (floats).
+    """
+    ae = abs(e)
+    q2 = ae ** (sg.p - 1.0)
+    q3 = ae ** (sg.q - 1.0)
+    q1 = abs(e_dot) ** (sg.p - 1.0)
+    return e_dot * (1.0 + sg.gamma * sg.q * q3 + sg.alpha * sg.p * q2) + sg.k_reach * q1 * e_ddot
+
+
+def switching(s: float, sigma: float) -> float:
+    """Continuous switching s/(|s| + sigma) of Sect. 4 replacing sgn(s); sigma = 0 gives sgn(s)."""
+    if sigma > 0.0:
+        return s / (abs(s) + sigma)
+    return float((s > 0.0) - (s < 0.0))
+
+
+def channel_law(e: float, e_dot: float, epsilon: float, sigma: float, sg: SurfaceGains) -> tuple[float, float]:
+    """Sliding variable and commanded error acceleration of one channel, from s_dot = reaching law (14).
+
+    Solving ds/dt = -(h/(beta g)) Q1 epsilon sw(s) for e_ddot gives (the bracket of eqs. 15/20)
+
+        e_ddot = -[beta g/h + alpha beta Q2 + beta gamma (m/n) Q3] e_dot^(2-h/g) - epsilon sw(s),
+
+    where Q1^-1 e_dot = e_dot^(2-h/g) was used (Q1 cancels, so nothing is singular at e_dot = 0).
+
+    Returns
+    -------
+    s, e_ddot : float
+        Sliding variable (scaled units) and the error acceleration the law asks for (scaled units/s^2).
+    """
+    ae = abs(e)
+    s = (
+        e
+        + copysign(sg.gamma * ae**sg.q, e)
+        + copysign(sg.alpha * ae**sg.p, e)
+        + copysign(sg.inv_beta * abs(e_dot) ** sg.p, e_dot)
+    )
+    gain = sg.k_lin + sg.k_q2 * ae ** (sg.p - 1.0) + sg.k_q3 * ae ** (sg.q - 1.0)
+    if sigma > 0.0:
+        sw = s / (abs(s) + sigma)
+    else:
+        sw = float((s > 0.0) - (s < 0.0))
+    return s, -copysign(gain * abs(e_dot) ** sg.p_rate, e_dot) - epsilon * sw

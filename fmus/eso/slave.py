@@ -1,0 +1,117 @@
+"""pythonfmu slave of Han's nonlinear ESO: a thin wrapper around ``ifntsm_eso.observer``.
+
+Staged by ``fmus/build.py`` as ``ifntsm_eso_slave.py`` next to the bundled ``ifntsm_eso`` package.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+from ifntsm_eso.fmi_support import (
+    Var,
+    check_finite,
+    log_error,
+    parameter_vars,
+    params_from_slave,
+    raise_if_problems,
+    register_variables,
+)
+from ifntsm_eso.observer import eso_gains, initial_state, step_observer
+from ifntsm_eso.params import EsoParams, check_params
+from pythonfmu import Fmi2Slave
+
+_AXES = ("phi", "theta", "psi")
+_AXIS_NAME = {"phi": "roll", "theta": "pitch", "psi": "yaw"}
+
+INPUTS: list[Var] = [Var(a, "input", "rad", f"Measured {_AXIS_NAME[a]} Euler angle y = x1 (eq. 16)") for a in _AXES] + [
+    Var(f"a_{a}", "input", "rad/s2", f"Control acceleration a = B U of the {_AXIS_NAME[a]} channel (eq. 16)")
+    for a in _AXES
+]
+OUTPUTS: list[Var] = (
+    [Var(f"{a}_hat", "output", "rad", f"Estimate z1 of the {_AXIS_NAME[a]} angle (eq. 17)") for a in _AXES]
+    + [Var(f"{a}_dot_hat", "output", "rad/s", f"Estimate z2 of the {_AXIS_NAME[a]} angle rate (eq. 17)") for a in _AXES]
+    + [
+        Var(
+            f"D_hat_{a}",
+            "output",
+            "rad/s2",
+            f"Estimate z3 of the lumped disturbance D = F x2 + d, {_AXIS_NAME[a]}",
+        )
+        for a in _AXES
+    ]
+)
+_IN = tuple(v.name for v in INPUTS)
+_STATE_KEY = "eso_z"
+
+
+class NonlinearEso(Fmi2Slave):
+    """Han's third-order nonlinear extended state observer per attitude channel (eqs. 16-17), RK4 sub-steps.
+
+    The outputs are observer states (no direct feedthrough): after ``do_step(t, h)`` they hold z(t + h),
+    computed with the inputs of time t held over the step. At ``exit_initialization_mode`` z1 = measured
+    angle, z2 = z3 = 0.
+    """
+
+    VARIABLES: list[Var] = parameter_vars(EsoParams) + INPUTS + OUTPUTS
+
+    def __init__(self, **kwargs):
+        super().__init__(**kwargs)
+        for f in dataclasses.fields(EsoParams):
+            setattr(self, f.name, f.default)
+        for v in INPUTS + OUTPUTS:
+            setattr(self, v.name, 0.0)
+        register_variables(self, self.VARIABLES)
+        self._gains = None
+        self._z = initial_state((0.0, 0.0, 0.0))
+
+    def exit_initialization_mode(self):
+        params = params_from_slave(self, EsoParams)
+        problems = check_params(params)
+        if problems:
+            log_error(self, "eso: invalid parameters: " + "; ".join(problems))
+        raise_if_problems("eso", problems, slave=self)
+        self._gains = eso_gains(params)
+        self._z = initial_state((self.phi, self.theta, self.psi))
+        self._write_outputs()
+
+    def do_step(self, current_time: float, step_size: float) -> bool:
+        z = step_observer(
+            self._z,
+            (self.phi, self.theta, self.psi),
+            (self.a_phi, self.a_theta, self.a_psi),
+            step_size,
+            self._gains,
+        )
+        total = sum(z[0]) + sum(z[1]) + sum(z[2])
+        if total - total != 0.0:  # NaN or inf: keep the last good state, tell the master why
+            bad = check_finite(_IN, [getattr(self, n) for n in _IN])
+            why = (
+                f"input {bad} = {getattr(self, bad)} is not finite; check what drives it"
+                if bad
+                else "the observer diverged; reduce max_substep or the gains beta1..beta3"
+            )
+            log_error(self, f"eso: t = {current_time:.6g} s: {why}; state not updated")
+            return False
+        self._z = z
+        self._write_outputs()
+        return True
+
+    def _write_outputs(self) -> None:
+        z_phi, z_theta, z_psi = self._z
+        self.phi_hat, self.phi_dot_hat, self.D_hat_phi = z_phi
+        self.theta_hat, self.theta_dot_hat, self.D_hat_theta = z_theta
+        self.psi_hat, self.psi_dot_hat, self.D_hat_psi = z_psi
+
+    def _get_fmu_state(self):
+        state = super()._get_fmu_state()
+        state[_STATE_KEY] = [list(zc) for zc in self._z]
+        return state
+
+    def _set_fmu_state(self, state):
+        state = dict(state)
+        z = state.pop(_STATE_KEY)
+        super()._set_fmu_state(state)
+        self._z = [tuple(float(v) for v in zc) for zc in z]
+        if self._gains is not None:  # parameters are part of the state: derive the gains from the restored ones
+            self._gains = eso_gains(params_from_slave(self, EsoParams))
+        self._write_outputs()
