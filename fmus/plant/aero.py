@@ -1,0 +1,137 @@
+"""Aerodynamic coefficients of the BWB: lift, drag polar, side force, moments, surface effectiveness.
+
+Conventions (``aircraft-data.md``): body axes x forward, y right, z down; moments about the body-axes origin
+(the nominal CG) with reference lengths b, c_A, b; rates nondimensionalised as p b/2V, q c_A/2V, r b/2V.
+Surfaces, in the order used everywhere (``SURFACES``): inner elevon left/right, outer elevon left/right, split
+drag rudder left/right. Elevons are positive trailing edge down; the pair's symmetric delta_e = (dL+dR)/2 and
+differential delta_a = (dL-dR)/2 carry the table's derivatives, so each surface gets half of them. A split
+drag rudder's effect depends on its opening |d|; delta_r = |d_left| - |d_right| > 0 yaws the nose left.
+
+All functions take and return plain floats (the per-step hot path); ``effectiveness_matrix`` uses numpy and is
+for initialisation only.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+from .params import AircraftParams
+
+SURFACES = ("ie_l", "ie_r", "oe_l", "oe_r", "dr_l", "dr_r")
+
+
+class AeroConstants(NamedTuple):
+    """Coefficients in the form the hot path uses; per-surface values are half the pair's (see module doc).
+
+    ``moment_scale`` is 1 for the nominal model and 1 + k_C for the true model with uncertainty, eq. (3)-(4).
+    """
+
+    S: float
+    b: float
+    c_A: float
+    C_L0: float
+    C_Lalpha: float
+    C_Lq: float
+    C_D0: float
+    K_D: float
+    CY_beta: float
+    CY_p: float
+    CY_r: float
+    Cl_beta: float
+    Cl_p: float
+    Cl_r: float
+    Cm_0: float
+    Cm_alpha: float
+    Cm_q: float
+    Cn_beta: float
+    Cn_p: float
+    Cn_r: float
+    CL_ie: float  # per surface: C_Ldelta_ie / 2
+    CL_oe: float
+    Cm_ie: float
+    Cm_oe: float
+    Cl_ie: float
+    Cl_oe: float
+    Cn_ie: float
+    Cn_oe: float
+    Cl_dr: float  # per rad of delta_r (not halved: one rudder opens at a time)
+    Cn_dr: float
+    CD_dr: float  # per rudder, per rad of |d|
+    moment_scale: float
+
+
+def make_aero_constants(p: AircraftParams, moment_scale: float = 1.0) -> AeroConstants:
+    """Hot-path constants from the parameters; ``moment_scale`` = 1 + k_C for the uncertain model."""
+    return AeroConstants(
+        p.S, p.b, p.c_A, p.C_L0, p.C_Lalpha, p.C_Lq, p.C_D0, p.K_D, p.CY_beta, p.CY_p, p.CY_r,
+        p.Cl_beta, p.Cl_p, p.Cl_r, p.Cm_0, p.Cm_alpha, p.Cm_q, p.Cn_beta, p.Cn_p, p.Cn_r,
+        0.5 * p.C_Ldelta_ie, 0.5 * p.C_Ldelta_oe, 0.5 * p.Cm_delta_ie, 0.5 * p.Cm_delta_oe,
+        0.5 * p.Cl_delta_ie, 0.5 * p.Cl_delta_oe, 0.5 * p.Cn_delta_ie, 0.5 * p.Cn_delta_oe,
+        p.Cl_delta_dr, p.Cn_delta_dr, p.CD_delta_dr, moment_scale,
+    )  # fmt: skip
+
+
+def bare_moment_coefficients(alpha, beta, p_hat, q_hat, r_hat, a: AeroConstants) -> tuple[float, ...]:
+    """Bare-airframe (surfaces at zero) moment coefficients (Cl, Cm, Cn), times ``a.moment_scale``.
+
+    alpha, beta [rad]; p_hat = p b/2V, q_hat = q c_A/2V, r_hat = r b/2V [rad].
+    """
+    k = a.moment_scale
+    return (
+        k * (a.Cl_beta * beta + a.Cl_p * p_hat + a.Cl_r * r_hat),
+        k * (a.Cm_0 + a.Cm_alpha * alpha + a.Cm_q * q_hat),
+        k * (a.Cn_beta * beta + a.Cn_p * p_hat + a.Cn_r * r_hat),
+    )
+
+
+def surface_moment_coefficients(d, a: AeroConstants) -> tuple[float, float, float]:
+    """Moment coefficients (Cl, Cm, Cn) of the six surfaces ``d`` [rad] (``SURFACES``), times moment_scale."""
+    ie_l, ie_r, oe_l, oe_r, dr_l, dr_r = d
+    dr = abs(dr_l) - abs(dr_r)
+    k = a.moment_scale
+    return (
+        k * (a.Cl_ie * (ie_l - ie_r) + a.Cl_oe * (oe_l - oe_r) + a.Cl_dr * dr),
+        k * (a.Cm_ie * (ie_l + ie_r) + a.Cm_oe * (oe_l + oe_r)),
+        k * (a.Cn_ie * (ie_l - ie_r) + a.Cn_oe * (oe_l - oe_r) + a.Cn_dr * dr),
+    )
+
+
+def aero_coefficients(alpha, beta, p_hat, q_hat, r_hat, d, a: AeroConstants):
+    """All six coefficients (C_L, C_D, C_Y, Cl, Cm, Cn) at one state; moments include ``a.moment_scale``.
+
+    C_L = C_L0 + C_Lalpha alpha + C_Lq q_hat + sum C_L,i d_i;
+    C_D = C_D0 + K_D C_L^2 + CD_dr (|d_drl| + |d_drr|);  C_Y = CY_beta beta + CY_p p_hat + CY_r r_hat;
+    moments = bare + surfaces (the two functions above, inlined for speed: a unit test keeps them equal).
+    """
+    (_, _, _, C_L0, C_Lalpha, C_Lq, C_D0, K_D, CY_beta, CY_p, CY_r, Cl_beta, Cl_p, Cl_r, Cm_0, Cm_alpha, Cm_q,
+     Cn_beta, Cn_p, Cn_r, CL_ie, CL_oe, Cm_ie, Cm_oe, Cl_ie, Cl_oe, Cn_ie, Cn_oe, Cl_dr, Cn_dr, CD_dr, k) = a
+    ie_l, ie_r, oe_l, oe_r, dr_l, dr_r = d
+    sym_ie, sym_oe = ie_l + ie_r, oe_l + oe_r
+    dif_ie, dif_oe = ie_l - ie_r, oe_l - oe_r
+    open_l, open_r = abs(dr_l), abs(dr_r)
+    dr = open_l - open_r
+    CL = C_L0 + C_Lalpha * alpha + C_Lq * q_hat + CL_ie * sym_ie + CL_oe * sym_oe
+    CD = C_D0 + K_D * CL * CL + CD_dr * (open_l + open_r)
+    CY = CY_beta * beta + CY_p * p_hat + CY_r * r_hat
+    Cl = k * (Cl_beta * beta + Cl_p * p_hat + Cl_r * r_hat + Cl_ie * dif_ie + Cl_oe * dif_oe + Cl_dr * dr)
+    Cm = k * (Cm_0 + Cm_alpha * alpha + Cm_q * q_hat + Cm_ie * sym_ie + Cm_oe * sym_oe)
+    Cn = k * (Cn_beta * beta + Cn_p * p_hat + Cn_r * r_hat + Cn_ie * dif_ie + Cn_oe * dif_oe + Cn_dr * dr)
+    return CL, CD, CY, Cl, Cm, Cn
+
+
+def effectiveness_matrix(a: AeroConstants):
+    """Moment-coefficient effectiveness of the five *virtual* controls, shape (3, 5) [1/rad] (numpy, init).
+
+    Columns: ie_l, ie_r, oe_l, oe_r, delta_r (delta_r > 0 opens the left rudder, < 0 the right one); rows
+    Cl, Cm, Cn. Multiply row-wise by Q S (b, c_A, b) for N.m/rad (the allocator's B_eff).
+    """
+    import numpy as np
+
+    k = a.moment_scale
+    return k * np.array(
+        [
+            [a.Cl_ie, -a.Cl_ie, a.Cl_oe, -a.Cl_oe, a.Cl_dr],
+            [a.Cm_ie, a.Cm_ie, a.Cm_oe, a.Cm_oe, 0.0],
+            [a.Cn_ie, -a.Cn_ie, a.Cn_oe, -a.Cn_oe, a.Cn_dr],
+        ]
+    )

@@ -1,0 +1,290 @@
+"""Rigid-body dynamics of eq. (1) with the CG-offset matrix D, Euler kinematics of eq. (6), and the lumped
+disturbance D(t) of eq. (16).
+
+State vector ``x`` (12 floats): u, v, w [m/s] (velocity of the body-axes origin O, body axes), p, q, r
+[rad/s], phi, theta, psi [rad] (Z-Y-X Euler angles), x_N, y_E [m] (north/east position of O), h [m]
+(altitude). Deflections ``d`` (6 floats, rad) in the order of ``aero.SURFACES``.
+
+Physics, derived from momentum (it reproduces eq. (1) term by term): with r = (dx_cg, dy_cg, dz_cg) the true
+CG relative to O (the nominal CG, where the aerodynamic moments are referenced) and D = [r x] (eq. 1), the
+linear momentum is P = m (V - r x omega) and the angular momentum about O is H = I omega + m r x V, so
+
+    [m I3, -m D; m D, I] [V_dot; omega_dot] = [F - omega x P;  M_O - omega x H - V x P].
+
+F = aerodynamic force + thrust (along body x, through O) + m g_b; M_O = aerodynamic moment + r x m g_b
+(gravity acts at the true CG: with the shifted CG this is the dominant pitch disturbance). I is the tensor
+about O. Everything per evaluation is plain float arithmetic (numpy only inverts the 6x6 matrix once, at
+init).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import NamedTuple
+
+from .aero import (
+    AeroConstants,
+    aero_coefficients,
+    bare_moment_coefficients,
+    make_aero_constants,
+    surface_moment_coefficients,
+)
+from .atmosphere import density
+from .params import AircraftParams, inertia_tensor
+
+STATE_NAMES = ("u", "v", "w", "p", "q", "r", "phi", "theta", "psi", "x_N", "y_E", "h")
+
+_sin, _cos, _tan, _sqrt, _atan2, _asin = math.sin, math.cos, math.tan, math.sqrt, math.atan2, math.asin
+
+
+class DynamicsConstants(NamedTuple):
+    """Everything ``derivatives`` needs, precomputed from the parameters (one instance per model variant)."""
+
+    m: float  # kg
+    g: float  # m/s^2 (0 with gravity off)
+    thrust: float  # N along body x (0 with thrust off)
+    r_cg: tuple[float, float, float]  # m, true CG relative to O
+    inertia: tuple[tuple[float, float, float], ...]  # kg m^2, tensor I about O, eq. (1)
+    inertia_inv: tuple[tuple[float, float, float], ...]  # 1/(kg m^2)
+    mass_matrix_inv: tuple[tuple[float, ...], ...]  # (6, 6): inverse of [m I3, -m D; m D, I]
+    aero: AeroConstants
+    aero_on: bool
+
+
+def skew(v) -> list[list[float]]:
+    """Cross-product matrix [v x], shape (3, 3): skew(r) is the paper's D, skew(omega) its Omega (eq. 1)."""
+    x, y, z = v
+    return [[0.0, -z, y], [z, 0.0, -x], [-y, x, 0.0]]
+
+
+def make_dynamics_constants(p: AircraftParams, thrust: float, uncertain: bool) -> DynamicsConstants:
+    """Constants of the nominal model (``uncertain`` False) or the true one with k_I, k_C and the CG offset.
+
+    The 6x6 mass matrix of eq. (1) is inverted here, once, with numpy.
+    """
+    import numpy as np
+
+    k_I, k_C = (p.k_I, p.k_C) if uncertain else (0.0, 0.0)
+    r = (p.dx_cg, p.dy_cg, p.dz_cg) if uncertain else (0.0, 0.0, 0.0)
+    inertia = inertia_tensor(p, 1.0 + k_I)
+    D = np.array(skew(r))
+    mass = np.block([[p.m * np.eye(3), -p.m * D], [p.m * D, np.array(inertia)]])
+    return DynamicsConstants(
+        m=p.m,
+        g=p.g_0 if p.gravity_on else 0.0,
+        thrust=thrust if p.thrust_on else 0.0,
+        r_cg=tuple(float(c) for c in r),
+        inertia=inertia,
+        inertia_inv=_as_tuples(np.linalg.inv(np.array(inertia))),
+        mass_matrix_inv=_as_tuples(np.linalg.inv(mass)),
+        aero=make_aero_constants(p, 1.0 + k_C),
+        aero_on=bool(p.aero_on),
+    )
+
+
+def _as_tuples(a) -> tuple[tuple[float, ...], ...]:
+    return tuple(tuple(float(v) for v in row) for row in a)
+
+
+def forces_moments(x, d, k: DynamicsConstants) -> tuple[float, float, float, float, float, float]:
+    """External force F (body axes, N) and moment M_O about the body-axes origin (N.m): aero, thrust, gravity.
+
+    Aerodynamic force: drag along -V, lift normal to V in the body x-z plane, side force along body y.
+    """
+    u, v, w, p, q, r, phi, theta = x[0], x[1], x[2], x[3], x[4], x[5], x[6], x[7]
+    Fx = k.thrust
+    Fy = Fz = L = M = N = 0.0
+    if k.aero_on:
+        a = k.aero
+        vxz2 = u * u + w * w
+        V2 = vxz2 + v * v
+        V = _sqrt(V2)
+        vxz = _sqrt(vxz2)
+        half = 0.5 / V
+        CL, CD, CY, Cl, Cm, Cn = aero_coefficients(
+            _atan2(w, u), _asin(v / V), p * a.b * half, q * a.c_A * half, r * a.b * half, d, a
+        )
+        QS = 0.5 * density(x[11]) * V2 * a.S
+        ca, sa, cb, sb = u / vxz, w / vxz, vxz / V, v / V
+        Fx += QS * (CL * sa - CD * ca * cb)
+        Fy = QS * (CY - CD * sb)
+        Fz = QS * (-CL * ca - CD * sa * cb)
+        L, M, N = QS * a.b * Cl, QS * a.c_A * Cm, QS * a.b * Cn
+    if k.g:
+        mg = k.m * k.g
+        cth = _cos(theta)
+        gx, gy, gz = -mg * _sin(theta), mg * _sin(phi) * cth, mg * _cos(phi) * cth
+        Fx += gx
+        Fy += gy
+        Fz += gz
+        dx, dy, dz = k.r_cg
+        L += dy * gz - dz * gy
+        M += dz * gx - dx * gz
+        N += dx * gy - dy * gx
+    return Fx, Fy, Fz, L, M, N
+
+
+def derivatives(t: float, x, d, k: DynamicsConstants) -> list[float]:
+    """State derivative of eq. (1) (translation and rotation coupled through D) and eq. (6) (Euler angles).
+
+    Parameters
+    ----------
+    t : float
+        Time [s] (unused: the model is autonomous; kept for the standard signature).
+    x : sequence of 12 floats
+        State, see ``STATE_NAMES``.
+    d : sequence of 6 floats
+        Actual surface deflections [rad], order ``aero.SURFACES``.
+    k : DynamicsConstants
+        Nominal or uncertain constants.
+
+    Returns
+    -------
+    list of 12 floats
+        dx/dt (a list rather than an ndarray: this is the per-step hot path).
+
+    Notes
+    -----
+    The per-step hot path: ``forces_moments`` and ``aero.aero_coefficients`` are inlined here (saves ~20% per
+    evaluation); tests compare this function with eq. (1) evaluated from ``forces_moments`` to keep them equal.
+    """
+    u, v, w, p, q, r, phi, theta, psi, _, _, h = x
+    m, g, thrust, (dx, dy, dz), inertia, _, mass_matrix_inv, a, aero_on = k
+    sphi, cphi, sth, cth = _sin(phi), _cos(phi), _sin(theta), _cos(theta)
+    Fx, Fy, Fz, L, M, N = _aero_forces_moments(u, v, w, p, q, r, h, d, a) if aero_on else _ZERO6
+    Fx += thrust
+    if g:  # gravity at the true CG: force m g_b and moment r x m g_b about O
+        mg = m * g
+        gx, gy, gz = -mg * sth, mg * sphi * cth, mg * cphi * cth
+        Fx += gx
+        Fy += gy
+        Fz += gz
+        L += dy * gz - dz * gy
+        M += dz * gx - dx * gz
+        N += dx * gy - dy * gx
+    # P = m (V - r x omega), H = I omega + m r x V; right-hand side of eq. (1)
+    Px = m * (u - (dy * r - dz * q))
+    Py = m * (v - (dz * p - dx * r))
+    Pz = m * (w - (dx * q - dy * p))
+    (i11, i12, i13), (i21, i22, i23), (i31, i32, i33) = inertia
+    Hx = i11 * p + i12 * q + i13 * r + m * (dy * w - dz * v)
+    Hy = i21 * p + i22 * q + i23 * r + m * (dz * u - dx * w)
+    Hz = i31 * p + i32 * q + i33 * r + m * (dx * v - dy * u)
+    f0 = Fx - (q * Pz - r * Py)
+    f1 = Fy - (r * Px - p * Pz)
+    f2 = Fz - (p * Py - q * Px)
+    f3 = L - (q * Hz - r * Hy) - (v * Pz - w * Py)
+    f4 = M - (r * Hx - p * Hz) - (w * Px - u * Pz)
+    f5 = N - (p * Hy - q * Hx) - (u * Py - v * Px)
+    acc = [c0 * f0 + c1 * f1 + c2 * f2 + c3 * f3 + c4 * f4 + c5 * f5
+           for c0, c1, c2, c3, c4, c5 in mass_matrix_inv]  # fmt: skip
+    spsi, cpsi = _sin(psi), _cos(psi)
+    qs_rc = q * sphi + r * cphi
+    acc.append(p + qs_rc * sth / cth)  # eq. (6) inverted: X_dot = P_X^-1 omega
+    acc.append(q * cphi - r * sphi)
+    acc.append(qs_rc / cth)
+    # position of O: body -> north-east-down rotation
+    acc.append(u * cth * cpsi + v * (sphi * sth * cpsi - cphi * spsi) + w * (cphi * sth * cpsi + sphi * spsi))
+    acc.append(u * cth * spsi + v * (sphi * sth * spsi + cphi * cpsi) + w * (cphi * sth * spsi - sphi * cpsi))
+    acc.append(u * sth - v * sphi * cth - w * cphi * cth)
+    return acc
+
+
+_ZERO6 = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+
+
+def _aero_forces_moments(u, v, w, p, q, r, h, d, a: AeroConstants):
+    """Aerodynamic (Fx, Fy, Fz, L, M, N) [N, N.m]: ``aero.aero_coefficients`` inlined (hot path)."""
+    (S, b, c_A, C_L0, C_Lalpha, C_Lq, C_D0, K_D, CY_beta, CY_p, CY_r, Cl_beta, Cl_p, Cl_r, Cm_0, Cm_alpha, Cm_q,
+     Cn_beta, Cn_p, Cn_r, CL_ie, CL_oe, Cm_ie, Cm_oe, Cl_ie, Cl_oe, Cn_ie, Cn_oe, Cl_dr, Cn_dr, CD_dr, ks) = a
+    vxz2 = u * u + w * w
+    V2 = vxz2 + v * v
+    V = _sqrt(V2)
+    vxz = _sqrt(vxz2)
+    alpha, beta = _atan2(w, u), _asin(v / V)
+    half = 0.5 / V
+    ph, qh, rh = p * b * half, q * c_A * half, r * b * half
+    ie_l, ie_r, oe_l, oe_r, dr_l, dr_r = d
+    sym_ie, sym_oe, dif_ie, dif_oe = ie_l + ie_r, oe_l + oe_r, ie_l - ie_r, oe_l - oe_r
+    open_l, open_r = abs(dr_l), abs(dr_r)
+    dr = open_l - open_r
+    CL = C_L0 + C_Lalpha * alpha + C_Lq * qh + CL_ie * sym_ie + CL_oe * sym_oe
+    CD = C_D0 + K_D * CL * CL + CD_dr * (open_l + open_r)
+    CY = CY_beta * beta + CY_p * ph + CY_r * rh
+    QS = 0.5 * density(h) * V2 * S
+    ca, sa, cb, sb = u / vxz, w / vxz, vxz / V, v / V
+    QSb, QSc = QS * b * ks, QS * c_A * ks
+    return (
+        QS * (CL * sa - CD * ca * cb),
+        QS * (CY - CD * sb),
+        QS * (-CL * ca - CD * sa * cb),
+        QSb * (Cl_beta * beta + Cl_p * ph + Cl_r * rh + Cl_ie * dif_ie + Cl_oe * dif_oe + Cl_dr * dr),
+        QSc * (Cm_0 + Cm_alpha * alpha + Cm_q * qh + Cm_ie * sym_ie + Cm_oe * sym_oe),
+        QSb * (Cn_beta * beta + Cn_p * ph + Cn_r * rh + Cn_ie * dif_ie + Cn_oe * dif_oe + Cn_dr * dr),
+    )
+
+
+def air_data(x) -> tuple[float, float, float, float]:
+    """Airspeed V [m/s], angle of attack alpha and sideslip beta [rad], dynamic pressure Q [Pa] (no wind)."""
+    u, v, w = x[0], x[1], x[2]
+    V2 = u * u + v * v + w * w
+    V = _sqrt(V2)
+    return V, _atan2(w, u), _asin(v / V), 0.5 * density(x[11]) * V2
+
+
+def aero_moments(x, d, a: AeroConstants) -> tuple[tuple[float, float, float], tuple[float, float, float]]:
+    """Bare-airframe and surface moments [N.m] about O at state ``x``, deflections ``d``: ((L, M, N),) * 2.
+
+    With the nominal constants this is the allocator's model; with the true ones, L_ctrl etc. of the FMU.
+    """
+    V, alpha, beta, Q = air_data(x)
+    half = 0.5 / V
+    bare = bare_moment_coefficients(alpha, beta, x[3] * a.b * half, x[4] * a.c_A * half, x[5] * a.b * half, a)
+    surf = surface_moment_coefficients(d, a)
+    Sb, Sc = Q * a.S * a.b, Q * a.S * a.c_A
+    return (Sb * bare[0], Sc * bare[1], Sb * bare[2]), (Sb * surf[0], Sc * surf[1], Sb * surf[2])
+
+
+def euler_rates(phi: float, theta: float, p: float, q: float, r: float) -> tuple[float, float, float]:
+    """X_dot = P_X^-1 omega_b, eq. (6): (phi_dot, theta_dot, psi_dot) [rad/s]; singular at |theta| = 90."""
+    sphi, cphi, cth = _sin(phi), _cos(phi), _cos(theta)
+    qs_rc = q * sphi + r * cphi
+    return p + qs_rc * _tan(theta), q * cphi - r * sphi, qs_rc / cth
+
+
+def euler_matrix(phi: float, theta: float) -> list[list[float]]:
+    """P_X of eq. (6), shape (3, 3): omega_b = P_X X_dot."""
+    sphi, cphi, sth, cth = _sin(phi), _cos(phi), _sin(theta), _cos(theta)
+    return [[1.0, 0.0, -sth], [0.0, cphi, cth * sphi], [0.0, -sphi, cth * cphi]]
+
+
+def euler_accelerations(phi, theta, phi_dot, theta_dot, psi_dot, omega_dot) -> tuple[float, float, float]:
+    """X_ddot = P_X^-1 (omega_dot - P_X_dot X_dot), from differentiating eq. (6) [rad/s^2]."""
+    sphi, cphi, sth, cth = _sin(phi), _cos(phi), _sin(theta), _cos(theta)
+    # P_X_dot X_dot
+    b1 = -cth * theta_dot * psi_dot
+    b2 = -sphi * phi_dot * theta_dot + (cth * cphi * phi_dot - sth * sphi * theta_dot) * psi_dot
+    b3 = -cphi * phi_dot * theta_dot - (cth * sphi * phi_dot + sth * cphi * theta_dot) * psi_dot
+    return _solve_euler(sphi, cphi, sth, cth, omega_dot[0] - b1, omega_dot[1] - b2, omega_dot[2] - b3)
+
+
+def _solve_euler(sphi, cphi, sth, cth, a1, a2, a3) -> tuple[float, float, float]:
+    """P_X^-1 (a1, a2, a3) without forming the inverse (eq. 6)."""
+    s = a2 * sphi + a3 * cphi
+    return a1 + s * sth / cth, a2 * cphi - a3 * sphi, s / cth
+
+
+def lumped_disturbance(x, X_ddot, moment_nominal, inertia_inv_nominal) -> tuple[float, float, float]:
+    """True lumped disturbance D = X_ddot - B U, eq. (16), with B = (I_nom P_X)^-1 (eq. 8) [rad/s^2].
+
+    ``moment_nominal`` is U: the total moment of the *nominal* model (what the allocator and a flight computer
+    know), here evaluated at the measured surface positions (``feasibility.md``: U_ach, not U_cmd).
+    """
+    (j11, j12, j13), (j21, j22, j23), (j31, j32, j33) = inertia_inv_nominal
+    U1, U2, U3 = moment_nominal
+    w1 = j11 * U1 + j12 * U2 + j13 * U3
+    w2 = j21 * U1 + j22 * U2 + j23 * U3
+    w3 = j31 * U1 + j32 * U2 + j33 * U3
+    phi, theta = x[6], x[7]
+    b1, b2, b3 = _solve_euler(_sin(phi), _cos(phi), _sin(theta), _cos(theta), w1, w2, w3)
+    return X_ddot[0] - b1, X_ddot[1] - b2, X_ddot[2] - b3

@@ -1,0 +1,210 @@
+"""pythonfmu slave of the BWB aircraft plant (``BwbAircraft.fmu``): copy inputs, call the core, write outputs.
+
+Staged by ``fmus.build`` as ``ifntsm_plant_slave.py`` next to the core package ``ifntsm_plant`` (the files of
+``fmus/plant`` plus ``fmi_support``), so the imports below only resolve inside the built FMU.
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+from dataclasses import fields
+
+from ifntsm_plant.fmi_support import (
+    Var,
+    log_error,
+    parameter_vars,
+    params_from_slave,
+    raise_if_problems,
+    register_variables,
+)
+from ifntsm_plant.model import (
+    OUTPUT_NAMES,
+    DomainError,
+    PlantState,
+    advance,
+    build_model,
+    initial_state,
+    outputs,
+)
+from ifntsm_plant.params import AircraftParams, check_params
+from ifntsm_plant.trim import TrimError
+from pythonfmu import Fmi2Slave
+from pythonfmu.enums import Fmi2Status
+
+_SURFACE_TEXT = {
+    "ie_l": "left inner elevon", "ie_r": "right inner elevon", "oe_l": "left outer elevon",
+    "oe_r": "right outer elevon", "dr_l": "left split drag rudder", "dr_r": "right split drag rudder",
+}  # fmt: skip
+_SURFACE_SIGN = {"ie": "trailing edge down > 0", "oe": "trailing edge down > 0", "dr": "opening |d| counts"}
+MOMENT_INPUTS = ("L_cmd", "M_cmd", "N_cmd")
+DEFLECTION_INPUTS = tuple(f"delta_{s}_cmd" for s in _SURFACE_TEXT)
+
+INPUTS = [
+    Var(
+        f"{c}_cmd",
+        "input",
+        "N.m",
+        f"commanded total {axis} moment U_{i + 1} about the reference point (eq. 2), allocated to the "
+        "surfaces (allocation on)",
+    )
+    for i, (c, axis) in enumerate((("L", "rolling"), ("M", "pitching"), ("N", "yawing")))
+] + [
+    Var(f"delta_{s}_cmd", "input", "rad", f"{t} deflection command, {_SURFACE_SIGN[s[:2]]} (allocation off)")
+    for s, t in _SURFACE_TEXT.items()
+]
+
+_OUTPUT_INFO = {
+    "phi": ("rad", "roll angle, eq. (6)"),
+    "theta": ("rad", "pitch angle, eq. (6)"),
+    "psi": ("rad", "yaw angle, eq. (6)"),
+    "p": ("rad/s", "body roll rate"),
+    "q": ("rad/s", "body pitch rate"),
+    "r": ("rad/s", "body yaw rate"),
+    "phi_dot": ("rad/s", "roll angle rate X_dot = P_X^-1 omega, eq. (6)"),
+    "theta_dot": ("rad/s", "pitch angle rate X_dot = P_X^-1 omega, eq. (6)"),
+    "psi_dot": ("rad/s", "yaw angle rate X_dot = P_X^-1 omega, eq. (6)"),
+    "u": ("m/s", "body x velocity of the reference point"),
+    "v": ("m/s", "body y velocity of the reference point"),
+    "w": ("m/s", "body z velocity of the reference point"),
+    "V": ("m/s", "true airspeed"),
+    "alpha": ("rad", "angle of attack"),
+    "beta": ("rad", "sideslip angle"),
+    "h": ("m", "altitude of the reference point"),
+    "L_ctrl": ("N.m", "rolling moment the surfaces produce (true model, with k_C)"),
+    "M_ctrl": ("N.m", "pitching moment the surfaces produce (true model, with k_C)"),
+    "N_ctrl": ("N.m", "yawing moment the surfaces produce (true model, with k_C)"),
+    "L_ach": ("N.m", "achieved total rolling moment U_ach: nominal model at the measured surface positions"),
+    "M_ach": ("N.m", "achieved total pitching moment U_ach: nominal model at the measured surface positions"),
+    "N_ach": ("N.m", "achieved total yawing moment U_ach: nominal model at the measured surface positions"),
+    "D_phi": ("rad/s2", "true lumped disturbance D = X_ddot - B U_ach, roll channel, eq. (16)"),
+    "D_theta": ("rad/s2", "true lumped disturbance D = X_ddot - B U_ach, pitch channel, eq. (16)"),
+    "D_psi": ("rad/s2", "true lumped disturbance D = X_ddot - B U_ach, yaw channel, eq. (16)"),
+    "thrust": ("N", "constant thrust along body x (solved by the trim)"),
+    "delta_e_trim": ("rad", "trim deflection of all four elevons (a bare-airframe user's zero command)"),
+}
+for _s, _t in _SURFACE_TEXT.items():
+    _OUTPUT_INFO[f"delta_{_s}"] = ("rad", f"actual {_t} deflection, {_SURFACE_SIGN[_s[:2]]}")
+
+OUTPUTS = [Var(n, "output", *_OUTPUT_INFO[n]) for n in OUTPUT_NAMES]
+_STATE_KEY = "_plant_state"
+
+# pythonfmu 0.7.0 releases the slave object and its log list once when a hook raises (handle_py_exception ->
+# cleanPyObject) and again in fmi2FreeInstance: a use-after-free that crashes the host later, at some garbage
+# collection. One extra reference to each failed instance (and its log list) balances the second release; the
+# cost is one leaked slave per failed hook call (normally: one per failed initialization).
+_FAILED_INSTANCES: list = []
+
+
+def _guarded(method):
+    """Re-raise any exception of a pythonfmu hook after pinning the instance (see ``_FAILED_INSTANCES``)."""
+
+    @functools.wraps(method)
+    def hook(self, *args):
+        try:
+            return method(self, *args)
+        except BaseException:
+            _FAILED_INSTANCES.append((self, self.log_queue))
+            raise
+
+    return hook
+
+
+class BwbAircraft(Fmi2Slave):
+    """6-DoF blended-wing-body aircraft (eq. 1 with CG offset) with aerodynamics, actuators, control
+    allocation, trim and uncertainty injection, after 'Robust IFNTSM-ESO Control Design for Aircraft Subject
+    to Parameter Uncertainties'.
+
+    Inputs are the commanded total moment (allocation on) or six deflections (allocation off); outputs are
+    attitude, rates, air data, surface positions, the achieved nominal moment and the true lumped disturbance.
+    """
+
+    author = "ifntsm-cosim developers"
+    VARIABLES = parameter_vars(AircraftParams) + INPUTS + OUTPUTS
+
+    def __init__(self, **kwargs):
+        super().__init__(**kwargs)
+        defaults = AircraftParams()
+        for f in fields(AircraftParams):
+            setattr(self, f.name, getattr(defaults, f.name))
+        for v in INPUTS + OUTPUTS:
+            setattr(self, v.name, 0.0)
+        register_variables(self, self.VARIABLES)
+        self._t0 = 0.0
+        self._model = None
+        self._state = None
+        self._steps = 0
+
+    def setup_experiment(self, start_time, stop_time, tolerance):
+        self._t0 = float(start_time)
+
+    @_guarded
+    def exit_initialization_mode(self):
+        params = params_from_slave(self, AircraftParams)
+        problems = check_params(params)
+        for problem in problems:
+            log_error(self, f"plant: parameter {problem}")
+        raise_if_problems("plant", problems)
+        try:
+            self._model = build_model(params)
+        except TrimError as exc:
+            log_error(self, f"plant: {exc}")
+            raise
+        self._state = initial_state(self._model)
+        self._steps = 0
+        self._write_outputs(self._t0)
+        trim = self._model.trim
+        if trim.solved:
+            self.log(f"plant: trimmed at alpha = {trim.alpha:.6f} rad, delta_e = {trim.delta_e:.6f} rad, "
+                     f"thrust = {trim.thrust:.1f} N", Fmi2Status.ok)  # fmt: skip
+
+    @_guarded
+    def do_step(self, current_time, step_size):
+        command = self._command(current_time)
+        if command is None:
+            return False
+        try:
+            state = advance(self._model, self._state, current_time, step_size, command)
+        except DomainError as exc:
+            log_error(self, str(exc))
+            return False
+        self._state = state
+        self._steps += 1
+        self._write_outputs(current_time + step_size)
+        return True
+
+    def _command(self, t):
+        names = MOMENT_INPUTS if self._model.params.allocation else DEFLECTION_INPUTS
+        values = tuple(float(getattr(self, n)) for n in names)
+        for n, v in zip(names, values, strict=True):
+            if not math.isfinite(v):
+                log_error(self, f"plant: input {n} = {v} at t = {t:.6g} s is not finite; check its source")
+                return None
+        return values
+
+    def _write_outputs(self, t):
+        for name, value in zip(OUTPUT_NAMES, outputs(self._model, self._state, t), strict=True):
+            setattr(self, name, value)
+
+    # FMU state: registered variables (pythonfmu's default) plus the hidden integrator state
+    @_guarded
+    def _get_fmu_state(self):
+        state = super()._get_fmu_state()
+        if self._state is not None:
+            x, delta = list(self._state.x), list(self._state.delta)
+            state[_STATE_KEY] = {"x": x, "delta": delta, "steps": self._steps}
+        return state
+
+    @_guarded
+    def _set_fmu_state(self, state):
+        state = dict(state)
+        hidden = state.pop(_STATE_KEY, None)
+        super()._set_fmu_state(state)
+        if hidden is None:  # saved before initialization: variables only
+            return
+        params = params_from_slave(self, AircraftParams)
+        if self._model is None or params != self._model.params:  # fresh instance, or other parameter values
+            self._model = build_model(params)
+        x, delta = (tuple(float(v) for v in hidden[key]) for key in ("x", "delta"))
+        self._state = PlantState(x, delta)
+        self._steps = int(hidden["steps"])
