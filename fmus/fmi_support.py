@@ -11,6 +11,7 @@ variabilities and dependencies into the modelDescription, so the two can never d
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
@@ -108,7 +109,7 @@ def params_from_slave(slave, params_class: type):
 
 def check_finite(names: Sequence[str], values: Sequence[float]) -> str | None:
     """Name of the first non-finite value, or None when all are finite."""
-    for name, value in zip(names, values):
+    for name, value in zip(names, values, strict=True):
         if not math.isfinite(value):
             return name
     return None
@@ -138,12 +139,28 @@ def pin_before_raise(slave) -> None:
         ctypes.pythonapi.Py_IncRef(ctypes.py_object(obj))
 
 
-def raise_if_problems(component: str, problems: Sequence[str], slave=None) -> None:
+def guard_hook(method):
+    """Decorate every pythonfmu hook that may raise: the instance is pinned (:func:`pin_before_raise`) first.
+
+    Covers deliberate raises (bad parameters) and unexpected ones alike, in initialization, ``do_step`` and the
+    FMU-state hooks.
+    """
+
+    @functools.wraps(method)
+    def hook(self, *args, **kwargs):
+        try:
+            return method(self, *args, **kwargs)
+        except BaseException:
+            pin_before_raise(self)
+            raise
+
+    return hook
+
+
+def raise_if_problems(component: str, problems: Sequence[str]) -> None:
     """Raise :class:`ParameterError` naming every bad parameter at once (empty ``problems``: nothing happens).
 
-    Pass the pythonfmu ``slave`` when raising out of one of its hooks (see :func:`pin_before_raise`).
+    Raise it only from a hook decorated with :func:`guard_hook`.
     """
     if problems:
-        if slave is not None:
-            pin_before_raise(slave)
         raise ParameterError(f"{component}: invalid parameters: " + "; ".join(problems))

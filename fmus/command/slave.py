@@ -9,6 +9,7 @@ import dataclasses
 
 from ifntsm_command.fmi_support import (
     Var,
+    guard_hook,
     log_error,
     parameter_vars,
     params_from_slave,
@@ -57,16 +58,29 @@ class AttitudeCommand(Fmi2Slave):
     def setup_experiment(self, start_time, stop_time=None, tolerance=None):
         self._t0 = float(start_time)
 
+    @guard_hook
+    def enter_initialization_mode(self):
+        # The references at t0 depend on parameters only: publish them now, so that a master settling the
+        # connections in initialization mode gives the controller the right t0 reference.
+        params = params_from_slave(self, CommandParams)
+        if not check_params(params):
+            self._initialize(params)
+
+    @guard_hook
     def exit_initialization_mode(self):
         params = params_from_slave(self, CommandParams)
         problems = check_params(params)
         if problems:
             log_error(self, "command: invalid parameters: " + "; ".join(problems))
-        raise_if_problems("command", problems, slave=self)
+        raise_if_problems("command", problems)
+        self._initialize(params)
+
+    def _initialize(self, params: CommandParams) -> None:
         self._channels = command_channels(params)
         self._states = initial_states(self._channels, self._t0)
         self._write_outputs(self._t0)
 
+    @guard_hook
     def do_step(self, current_time: float, step_size: float) -> bool:
         self._states = advance_states(self._states, self._channels, current_time, step_size)
         self._write_outputs(current_time + step_size)
@@ -78,12 +92,14 @@ class AttitudeCommand(Fmi2Slave):
         self.theta_ref, self.theta_ref_dot, self.theta_ref_ddot = ref_theta
         self.psi_ref, self.psi_ref_dot, self.psi_ref_ddot = ref_psi
 
+    @guard_hook
     def _get_fmu_state(self):
         state = super()._get_fmu_state()
         state[_STATE_KEY] = [list(x) for x in self._states] if self._states is not None else None
         state["command_t0"] = self._t0
         return state
 
+    @guard_hook
     def _set_fmu_state(self, state):
         state = dict(state)
         saved = state.pop(_STATE_KEY)

@@ -11,10 +11,10 @@ import dataclasses
 from ifntsm_controller.fmi_support import (
     Var,
     check_finite,
+    guard_hook,
     log_error,
     parameter_vars,
     params_from_slave,
-    pin_before_raise,
     raise_if_problems,
     register_variables,
 )
@@ -112,19 +112,20 @@ class IfntsmController(Fmi2Slave):
         register_variables(self, self.VARIABLES)
         self._constants = None
 
+    @guard_hook
     def exit_initialization_mode(self):
         params = params_from_slave(self, ControllerParams)
         problems = check_params(params)
         if problems:
             log_error(self, "controller: invalid parameters: " + "; ".join(problems))
-        raise_if_problems("controller", problems, slave=self)
+        raise_if_problems("controller", problems)
         self._constants = law_constants(params)
         problem = self._evaluate()
         if problem:
             log_error(self, f"controller: at initialization: {problem}")
-            pin_before_raise(self)
             raise ValueError(f"controller: at initialization: {problem}")
 
+    @guard_hook
     def do_step(self, current_time: float, step_size: float) -> bool:
         problem = self._evaluate()
         if problem:
@@ -132,6 +133,7 @@ class IfntsmController(Fmi2Slave):
             return False
         return True
 
+    @guard_hook
     def _set_fmu_state(self, state):
         super()._set_fmu_state(state)
         # parameters are part of the state: derive the constants from the restored ones

@@ -10,6 +10,7 @@ import dataclasses
 from ifntsm_eso.fmi_support import (
     Var,
     check_finite,
+    guard_hook,
     log_error,
     parameter_vars,
     params_from_slave,
@@ -64,16 +65,18 @@ class NonlinearEso(Fmi2Slave):
         self._gains = None
         self._z = initial_state((0.0, 0.0, 0.0))
 
+    @guard_hook
     def exit_initialization_mode(self):
         params = params_from_slave(self, EsoParams)
         problems = check_params(params)
         if problems:
             log_error(self, "eso: invalid parameters: " + "; ".join(problems))
-        raise_if_problems("eso", problems, slave=self)
+        raise_if_problems("eso", problems)
         self._gains = eso_gains(params)
         self._z = initial_state((self.phi, self.theta, self.psi))
         self._write_outputs()
 
+    @guard_hook
     def do_step(self, current_time: float, step_size: float) -> bool:
         z = step_observer(
             self._z,
@@ -102,11 +105,13 @@ class NonlinearEso(Fmi2Slave):
         self.theta_hat, self.theta_dot_hat, self.D_hat_theta = z_theta
         self.psi_hat, self.psi_dot_hat, self.D_hat_psi = z_psi
 
+    @guard_hook
     def _get_fmu_state(self):
         state = super()._get_fmu_state()
         state[_STATE_KEY] = [list(zc) for zc in self._z]
         return state
 
+    @guard_hook
     def _set_fmu_state(self, state):
         state = dict(state)
         z = state.pop(_STATE_KEY)

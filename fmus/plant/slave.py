@@ -6,12 +6,12 @@ Staged by ``fmus.build`` as ``ifntsm_plant_slave.py`` next to the core package `
 
 from __future__ import annotations
 
-import functools
 import math
 from dataclasses import fields
 
 from ifntsm_plant.fmi_support import (
     Var,
+    guard_hook,
     log_error,
     parameter_vars,
     params_from_slave,
@@ -89,27 +89,6 @@ for _s, _t in _SURFACE_TEXT.items():
 OUTPUTS = [Var(n, "output", *_OUTPUT_INFO[n]) for n in OUTPUT_NAMES]
 _STATE_KEY = "_plant_state"
 
-# pythonfmu 0.7.0 releases the slave object and its log list once when a hook raises (handle_py_exception ->
-# cleanPyObject) and again in fmi2FreeInstance: a use-after-free that crashes the host later, at some garbage
-# collection. One extra reference to each failed instance (and its log list) balances the second release; the
-# cost is one leaked slave per failed hook call (normally: one per failed initialization).
-_FAILED_INSTANCES: list = []
-
-
-def _guarded(method):
-    """Re-raise any exception of a pythonfmu hook after pinning the instance (see ``_FAILED_INSTANCES``)."""
-
-    @functools.wraps(method)
-    def hook(self, *args):
-        try:
-            return method(self, *args)
-        except BaseException:
-            _FAILED_INSTANCES.append((self, self.log_queue))
-            raise
-
-    return hook
-
-
 class BwbAircraft(Fmi2Slave):
     """6-DoF blended-wing-body aircraft (eq. 1 with CG offset) with aerodynamics, actuators, control
     allocation, trim and uncertainty injection, after 'Robust IFNTSM-ESO Control Design for Aircraft Subject
@@ -138,27 +117,43 @@ class BwbAircraft(Fmi2Slave):
     def setup_experiment(self, start_time, stop_time, tolerance):
         self._t0 = float(start_time)
 
-    @_guarded
+    @guard_hook
+    def enter_initialization_mode(self):
+        # Parameters set before initialization are known here: trim now, so that a master reading outputs in
+        # initialization mode (to settle the connections before the first step) sees the trimmed aircraft.
+        params = params_from_slave(self, AircraftParams)
+        if not check_params(params):
+            try:
+                self._initialize(params)
+            except TrimError:
+                pass  # reported at exitInitializationMode, after the master had the chance to set parameters
+
+    @guard_hook
     def exit_initialization_mode(self):
         params = params_from_slave(self, AircraftParams)
         problems = check_params(params)
         for problem in problems:
             log_error(self, f"plant: parameter {problem}")
         raise_if_problems("plant", problems)
-        try:
-            self._model = build_model(params)
-        except TrimError as exc:
-            log_error(self, f"plant: {exc}")
-            raise
-        self._state = initial_state(self._model)
-        self._steps = 0
-        self._write_outputs(self._t0)
+        if self._model is None or self._model.params != params:  # parameters changed in initialization mode
+            try:
+                self._initialize(params)
+            except TrimError as exc:
+                log_error(self, f"plant: {exc}")
+                raise
         trim = self._model.trim
         if trim.solved:
             self.log(f"plant: trimmed at alpha = {trim.alpha:.6f} rad, delta_e = {trim.delta_e:.6f} rad, "
                      f"thrust = {trim.thrust:.1f} N", Fmi2Status.ok)  # fmt: skip
 
-    @_guarded
+    def _initialize(self, params: AircraftParams) -> None:
+        self._model = None
+        self._model = build_model(params)
+        self._state = initial_state(self._model)
+        self._steps = 0
+        self._write_outputs(self._t0)
+
+    @guard_hook
     def do_step(self, current_time, step_size):
         command = self._command(current_time)
         if command is None:
@@ -187,7 +182,7 @@ class BwbAircraft(Fmi2Slave):
             setattr(self, name, value)
 
     # FMU state: registered variables (pythonfmu's default) plus the hidden integrator state
-    @_guarded
+    @guard_hook
     def _get_fmu_state(self):
         state = super()._get_fmu_state()
         if self._state is not None:
@@ -195,7 +190,7 @@ class BwbAircraft(Fmi2Slave):
             state[_STATE_KEY] = {"x": x, "delta": delta, "steps": self._steps}
         return state
 
-    @_guarded
+    @guard_hook
     def _set_fmu_state(self, state):
         state = dict(state)
         hidden = state.pop(_STATE_KEY, None)
