@@ -42,7 +42,7 @@ def plot_attitude(
     """Euler angles (deg) of every run against the command of the first run, one panel per channel."""
     fig, axes = plt.subplots(len(channels), 1, figsize=(8, 2.6 * len(channels)), sharex=True, squeeze=False)
     first = next(iter(runs.values()))
-    for ax, ch in zip(axes[:, 0], channels):
+    for ax, ch in zip(axes[:, 0], channels, strict=True):
         name = dict(CHANNELS)[ch]
         ax.plot(first["time"], first[f"command.{ch}_ref"] * RAD2DEG, "k--", lw=1.0, label="command")
         for label, data in runs.items():
@@ -72,7 +72,7 @@ def plot_deflections(data: np.ndarray, path: Path, title: str = "Control surface
 def plot_disturbance(data: np.ndarray, path: Path, channels: Sequence[str] = ("phi", "theta", "psi")) -> Path:
     """True lumped disturbance D (plant) and its ESO estimate z3 per channel (rad/s^2)."""
     fig, axes = plt.subplots(len(channels), 1, figsize=(8, 2.6 * len(channels)), sharex=True, squeeze=False)
-    for ax, ch in zip(axes[:, 0], channels):
+    for ax, ch in zip(axes[:, 0], channels, strict=True):
         ax.plot(data["time"], data[f"plant.D_{ch}"], "k", lw=1.4, label=f"D_{ch} (true)")
         ax.plot(data["time"], data[f"eso.D_hat_{ch}"], "r--", lw=1.1, label=f"D_hat_{ch} (ESO)")
         ax.set_ylabel("rad/s^2")
