@@ -1,0 +1,86 @@
+"""An fmpy-based SSP co-simulation master for FMI 2.0 co-simulation FMUs.
+
+Python API::
+
+    from orchestrator import load_ssp, Simulation, simulate_ssp
+
+    results = simulate_ssp("models.ssp", stop_time=10.0, params={"controller.k": 2.0})
+    results["time"], results["plant.theta"]
+
+    with load_ssp("models.ssp") as system, Simulation(system) as sim:   # load once, run many times
+        for k in (1.0, 2.0, 4.0):
+            res = sim.run(params={"controller.k": k})
+
+Layers: :mod:`~orchestrator.archive` and :mod:`~orchestrator.xmlsafe` (safe unpacking and parsing),
+:mod:`~orchestrator.ssp` (SSD/SSV/SSM reader), :mod:`~orchestrator.fmi` (FMUs and instances),
+:mod:`~orchestrator.system`, :mod:`~orchestrator.check`, :mod:`~orchestrator.params` (the flattened, validated
+system), :mod:`~orchestrator.order` and :mod:`~orchestrator.master` (algorithms), :mod:`~orchestrator.results`,
+:mod:`~orchestrator.cli`.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+
+from .archive import ArchiveLimits
+from .errors import CosimError, InterruptedRun, SimulationError, SspError, ValidationError
+from .loader import load_ssp
+from .master import RunInfo, RunOptions, Simulation
+from .results import read_results
+from .system import System
+
+__version__ = "0.1.0"
+
+__all__ = [
+    "ArchiveLimits",
+    "CosimError",
+    "InterruptedRun",
+    "RunInfo",
+    "RunOptions",
+    "SimulationError",
+    "Simulation",
+    "SspError",
+    "System",
+    "ValidationError",
+    "load_ssp",
+    "read_results",
+    "simulate_ssp",
+]
+
+
+def simulate_ssp(
+    path: str | Path,
+    *,
+    start_time: float | None = None,
+    stop_time: float | None = None,
+    step: float | None = None,
+    algorithm: str = "gauss-seidel",
+    params: Mapping[str, object] | Sequence[str] | None = None,
+    parameter_sets: Sequence = (),
+    output: str | Path | None = None,
+    variables: Sequence[str] | None = None,
+    output_interval: float | None = None,
+    order: Sequence[str] | None = None,
+    progress=None,
+    ssd: str | None = None,
+):
+    """Load an SSP, run it once, clean up; return the results as a numpy structured array.
+
+    Columns are ``time`` and ``component.variable`` (every output unless ``variables`` gives glob patterns).
+    ``params`` and ``parameter_sets`` follow the precedence documented in :mod:`orchestrator.params`.
+    """
+    options = RunOptions(
+        start_time=start_time,
+        stop_time=stop_time,
+        step=step,
+        algorithm=algorithm,
+        order=order,
+        output_interval=output_interval,
+        variables=variables,
+        output=Path(output) if output is not None else None,
+        progress=progress,
+    )
+    with load_ssp(path, ssd=ssd, parameter_sets=parameter_sets, params=params) as system:
+        with Simulation(system, options, reuse=False) as sim:
+            return sim.run()

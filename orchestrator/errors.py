@@ -1,0 +1,103 @@
+"""The orchestrator's error family: every problem a user can cause or meet is one of these.
+
+The CLI catches :class:`CosimError`, prints ``error: <message>`` (one line, or one line per problem for a
+:class:`ValidationError`) and exits 1; :class:`InterruptedRun` exits 130 (SIGINT) or 143 (SIGTERM).
+"""
+
+from __future__ import annotations
+
+import signal
+from collections.abc import Sequence
+
+
+class CosimError(Exception):
+    """Base class of every error the orchestrator raises on purpose."""
+
+
+class SspError(CosimError, ValueError):
+    """The SSP (archive, SSD, SSV, SSM) or an FMU file cannot be read, or asks for something unsupported."""
+
+
+class ValidationError(CosimError):
+    """The system is inconsistent; :attr:`problems` lists every problem found, each naming its location.
+
+    Parameters
+    ----------
+    problems : sequence of str
+        One line per problem, e.g. ``"connection plant.theta -> controller.theta: connector 'theta' ..."``.
+    context : str
+        What was checked (e.g. the SSP path); prefixed to the message.
+    """
+
+    def __init__(self, problems: Sequence[str], context: str = ""):
+        self.problems = list(problems)
+        self.context = context
+        n = len(self.problems)
+        head = f"{context}: " if context else ""
+        if n == 1:
+            message = head + self.problems[0]
+        else:
+            message = head + f"{n} problems:\n  " + "\n  ".join(self.problems)
+        super().__init__(message)
+
+
+class SimulationError(CosimError, RuntimeError):
+    """An FMU failed during the run (error, discard, fatal, exception, non-finite output).
+
+    Attributes
+    ----------
+    component : str
+        Flat component name (``system.component``).
+    call : str
+        FMI function that failed (``fmi2DoStep``, ...) or ``"output check"`` for NaN/Inf values.
+    time : float or None
+        Simulation time of the failing call [s].
+    fmu_message : str
+        The last message the FMU logged (empty when it logged nothing).
+    variable : str or None
+        The offending variable, when one is known (non-finite outputs, rejected parameters).
+    """
+
+    def __init__(
+        self,
+        component: str,
+        call: str,
+        time: float | None,
+        fmu_message: str = "",
+        *,
+        status: str = "",
+        variable: str | None = None,
+    ):
+        self.component = component
+        self.call = call
+        self.time = time
+        self.fmu_message = fmu_message
+        self.status = status
+        self.variable = variable
+        where = f"{component}.{variable}" if variable else component
+        when = f" at t={time:.10g} s" if time is not None else ""
+        what = f"{call} returned {status}" if status else call
+        text = f"{where}: {what}{when}"
+        if fmu_message:
+            text += f": {fmu_message}"
+        super().__init__(text)
+
+
+class InterruptedRun(KeyboardInterrupt):
+    """The run was stopped by SIGINT or SIGTERM; results up to :attr:`time` are flushed.
+
+    Derives from :class:`KeyboardInterrupt` (not :class:`CosimError`) so that ``except Exception`` in a caller,
+    e.g. a campaign that records failed runs and continues, does not swallow a user's Ctrl-C.
+    """
+
+    def __init__(self, signum: int, time: float | None = None):
+        self.signum = signum
+        self.time = time
+        name = signal.Signals(signum).name if signum in signal.Signals._value2member_map_ else str(signum)
+        when = f" at t={time:.10g} s" if time is not None else ""
+        super().__init__(f"interrupted by {name}{when}")
+
+    @property
+    def exit_code(self) -> int:
+        """Shell convention: 128 + signal number (130 for SIGINT, 143 for SIGTERM)."""
+        return 128 + int(self.signum)

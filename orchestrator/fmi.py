@@ -1,0 +1,372 @@
+"""The FMI layer: read an FMU's modelDescription safely, and drive one FMI 2.0 co-simulation instance.
+
+:class:`FmuModel` is one FMU file (interface and, once extracted, its folder); :class:`FmuInstance` is one
+instance of it with logging on, a logger that forwards the FMU's messages (prefixed by the component name) to
+the ``orchestrator.fmu`` Python logger, and every FMI status above warning turned into a
+:class:`~orchestrator.errors.SimulationError` carrying the FMU's last message. The per-step calls go through the
+raw ctypes functions (:attr:`FmuInstance.raw`); fmpy's ``FMU2Slave.getReal`` builds new arrays on every call.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import itertools
+import logging
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import fmpy
+from fmpy.fmi2 import (
+    FMU2Slave,
+    fmi2CallbackAllocateMemoryTYPE,
+    fmi2CallbackFreeMemoryTYPE,
+    fmi2CallbackFunctions,
+    fmi2CallbackLoggerTYPE,
+)
+
+from . import archive, xmlsafe
+from .errors import SimulationError, SspError
+from .units import Unit
+
+LOG = logging.getLogger("orchestrator.fmu")
+STATUS = ("ok", "warning", "discard", "error", "fatal", "pending")
+_LEVEL = (logging.DEBUG, logging.WARNING, logging.WARNING, logging.ERROR, logging.ERROR, logging.INFO)
+C_TYPES = {
+    "Real": ctypes.c_double,
+    "Integer": ctypes.c_int,
+    "Boolean": ctypes.c_int,
+    "Enumeration": ctypes.c_int,
+}
+_GET = {
+    "Real": "fmi2GetReal",
+    "Integer": "fmi2GetInteger",
+    "Boolean": "fmi2GetBoolean",
+    "Enumeration": "fmi2GetInteger",
+}
+_SET = {
+    "Real": "fmi2SetReal",
+    "Integer": "fmi2SetInteger",
+    "Boolean": "fmi2SetBoolean",
+    "Enumeration": "fmi2SetInteger",
+}
+
+
+@dataclass(frozen=True)
+class Variable:
+    """One ScalarVariable of an FMU, with types resolved through its declaredType."""
+
+    name: str
+    vr: int
+    type: str  # Real, Integer, Boolean, String, Enumeration
+    causality: str
+    variability: str
+    initial: str | None
+    start: object
+    min: float | None
+    max: float | None
+    unit: str | None
+    description: str = ""
+    items: dict[str, int] = field(default_factory=dict)  # Enumeration item name -> value
+
+    @property
+    def settable(self) -> bool:
+        """May a parameter binding set it before initialization (SSP 1.0 on FMI 2.0)?"""
+        if self.variability == "constant" or self.causality in ("calculatedParameter", "independent"):
+            return False
+        return self.causality in ("parameter", "input") or self.initial in ("exact", "approx")
+
+
+def _number(text):
+    return None if text is None else float(text)
+
+
+def _typed_start(type_: str, text):
+    if text is None:
+        return None
+    if type_ == "Real":
+        return float(text)
+    if type_ in ("Integer", "Enumeration"):
+        return int(text)
+    if type_ == "Boolean":
+        return text in ("true", "1", True)
+    return text
+
+
+def _variable(v) -> Variable:
+    dt = v.declaredType
+    unit = v.unit or (dt.unit if dt is not None else None)
+    lo = v.min if v.min is not None else (dt.min if dt is not None else None)
+    hi = v.max if v.max is not None else (dt.max if dt is not None else None)
+    items = {it.name: int(it.value) for it in dt.items} if dt is not None and dt.items else {}
+    return Variable(
+        v.name,
+        int(v.valueReference),
+        v.type,
+        v.causality or "local",
+        v.variability or "continuous",
+        v.initial,
+        _typed_start(v.type, v.start),
+        _number(lo),
+        _number(hi),
+        unit,
+        v.description or "",
+        items,
+    )
+
+
+class FmuModel:
+    """An FMI 2.0 co-simulation FMU file: its interface, and its extracted folder once :meth:`extract` ran."""
+
+    def __init__(self, path: Path, label: str, limits: archive.ArchiveLimits = archive.DEFAULT_LIMITS):
+        self.path = Path(path)
+        self.label = label
+        self.limits = limits
+        self.unzipdir: Path | None = None
+        md = _read_model_description(self.path, label, limits)
+        self.md = md
+        self.guid = md.guid
+        self.model_name = md.modelName
+        self.model_identifier = md.coSimulation.modelIdentifier
+        self.can_handle_variable_step = bool(md.coSimulation.canHandleVariableCommunicationStepSize)
+        self.variables: dict[str, Variable] = {v.name: _variable(v) for v in md.modelVariables}
+        self.units: dict[str, Unit] = {
+            u.name: Unit.from_attributes(u.name, _base_unit_attrib(u.baseUnit)) for u in md.unitDefinitions
+        }
+        # output -> inputs it depends on directly (None: every input, the FMI 2.0 default)
+        self.dependencies: dict[str, tuple[str, ...] | None] = {}
+        for unknown in md.outputs:
+            deps = unknown.dependencies
+            self.dependencies[unknown.variable.name] = None if deps is None else tuple(d.name for d in deps)
+        self._check_binary()
+
+    def _check_binary(self) -> None:
+        want = f"binaries/{fmpy.platform}/{self.model_identifier}{fmpy.sharedLibraryExtension}"
+        with archive.open_archive(self.path, self.label) as zf:
+            names = zf.namelist()
+        if want not in names:
+            have = sorted({n.split("/")[1] for n in names if n.startswith("binaries/") and n.count("/") >= 2})
+            raise SspError(
+                f"{self.label}: no binary for this platform ({want}); the FMU has: "
+                f"{', '.join(have) or 'no binaries'} (source-code FMUs must be compiled first)"
+            )
+
+    def extract(self, workspace: archive.Workspace) -> Path:
+        """Unpack the FMU (once) into ``workspace``; return the folder."""
+        if self.unzipdir is None or not self.unzipdir.exists():
+            d = workspace.new_dir(self.path.stem)
+            archive.extract_archive(self.path, d, self.label, self.limits)
+            self.unzipdir = d
+        return self.unzipdir
+
+    def output_names(self) -> list[str]:
+        return [v.name for v in self.variables.values() if v.causality == "output"]
+
+
+def _base_unit_attrib(bu) -> dict:
+    if bu is None:
+        return {}
+    return {k: getattr(bu, k) for k in ("kg", "m", "s", "A", "K", "mol", "cd", "rad", "factor", "offset")}
+
+
+def _read_model_description(path: Path, label: str, limits):
+    from fmpy.model_description import ValidationError as FmpyValidationError
+
+    data = archive.read_member(path, "modelDescription.xml", label, limits)
+    if data is None:
+        raise SspError(f"{label}: not an FMU (no modelDescription.xml in the archive)")
+    root = xmlsafe.parse_xml(data, f"{label}:modelDescription.xml")
+    version = root.get("fmiVersion", "?")
+    if version != "2.0":
+        raise SspError(f"{label}: FMI {version} FMU; only FMI 2.0 co-simulation FMUs are supported")
+    if root.find("CoSimulation") is None:
+        raise SspError(f"{label}: Model Exchange only; only FMI 2.0 co-simulation FMUs are supported")
+    try:
+        return fmpy.read_model_description(str(path), validate=True)
+    except FmpyValidationError as exc:
+        raise SspError(f"{label}: invalid modelDescription.xml: " + "; ".join(exc.problems)) from None
+    except Exception as exc:  # fmpy raises bare Exception for many malformed files
+        raise SspError(f"{label}: invalid modelDescription.xml: {exc}") from None
+
+
+# ------------------------------------------------------------------------------------------ instances
+
+
+def _one_line(message: str) -> str:
+    return " ".join(message.split())
+
+
+_ENV_IDS = itertools.count(1)
+_LIVE: dict[int, FmuInstance] = {}  # componentEnvironment -> instance, for the logger
+_ABANDONED: list = []  # instances that returned fmi2Fatal: never freed (see FmuInstance.free)
+
+
+def _dispatch(env, instance_name, status, category, message) -> None:
+    inst = _LIVE.get(env or 0)
+    if inst is not None:
+        inst._on_log(status, message)
+    elif 0 <= status < len(_LEVEL):
+        name = instance_name.decode("utf-8", "replace") if instance_name else "?"
+        LOG.log(_LEVEL[status], "[%s] %s", name, _one_line((message or b"").decode("utf-8", "replace")))
+
+
+_LOGGER = fmi2CallbackLoggerTYPE(_dispatch)
+_ALLOCATE = fmi2CallbackAllocateMemoryTYPE(fmpy.calloc)
+_FREE = fmi2CallbackFreeMemoryTYPE(fmpy.free)
+
+
+class FmuInstance:
+    """One FMI 2.0 co-simulation instance, named after its component.
+
+    Parameters
+    ----------
+    model : FmuModel
+        The FMU; must be extracted.
+    name : str
+        Flat component name; the FMI instance name and the prefix of forwarded log messages.
+    """
+
+    def __init__(self, model: FmuModel, name: str):
+        if model.unzipdir is None:
+            raise RuntimeError("extract the FMU before instantiating it")
+        self.model = model
+        self.name = name
+        self.last_message = ""
+        self.failed = False
+        self.fatal = False
+        self.instantiated = False
+        self.terminated = False
+        try:
+            self.fmu = FMU2Slave(
+                guid=model.guid,
+                unzipDirectory=str(model.unzipdir),
+                modelIdentifier=model.model_identifier,
+                instanceName=name,
+            )
+        except Exception as exc:
+            raise SspError(f"{name}: cannot load the FMU binary of {model.label}: {exc}") from None
+        self.raw = self.fmu._functions  # name -> ctypes function, argtypes/restype set by fmpy
+        self._env = next(_ENV_IDS)
+        _LIVE[self._env] = self
+        self._callbacks = self._make_callbacks()
+
+    # -- logging
+
+    def _make_callbacks(self) -> fmi2CallbackFunctions:
+        cb = fmi2CallbackFunctions()
+        cb.logger = _LOGGER
+        cb.allocateMemory = _ALLOCATE
+        cb.freeMemory = _FREE
+        cb.componentEnvironment = ctypes.c_void_p(self._env)
+        # fmpy's C proxy formats the printf-style arguments; it keeps ONE Python logger for the whole process
+        # (the last registered) but passes each instance's componentEnvironment: _dispatch routes on that.
+        from fmpy.logging import addLoggerProxy
+
+        addLoggerProxy(ctypes.byref(cb))
+        return cb
+
+    def _on_log(self, status: int, message: bytes | None) -> None:
+        text = _one_line(message.decode("utf-8", "replace")) if message else ""
+        if status >= 1 or not self.last_message:
+            self.last_message = text
+        if 0 <= status < len(_LEVEL):
+            LOG.log(_LEVEL[status], "[%s] %s", self.name, text)
+
+    # -- calls
+
+    def check(self, call: str, status: int, time: float | None) -> None:
+        """Raise :class:`SimulationError` when ``status`` is discard, error, fatal or pending."""
+        if status > 1:
+            self.failed = True
+            self.fatal = self.fatal or status == 4
+            label = STATUS[status] if 0 <= status < len(STATUS) else f"status {status}"
+            raise SimulationError(self.name, call, time, self.last_message, status=label)
+
+    def instantiate(self) -> None:
+        self.last_message = ""
+        try:
+            self.fmu.instantiate(loggingOn=True, callbacks=self._callbacks)
+        except Exception:
+            self.failed = True
+            raise SimulationError(
+                self.name, "fmi2Instantiate", None, self.last_message or "returned NULL", status="no instance"
+            ) from None
+        self.instantiated = True
+        self.failed = False
+
+    def reset(self) -> None:
+        self.last_message = ""
+        self.check("fmi2Reset", self.raw["fmi2Reset"](self.fmu.component), None)
+        self.terminated = False
+
+    def setup_experiment(self, start: float, stop: float | None) -> None:
+        status = self.raw["fmi2SetupExperiment"](
+            self.fmu.component, 0, 0.0, start, stop is not None, stop if stop is not None else 0.0
+        )
+        self.check("fmi2SetupExperiment", status, start)
+
+    def enter_initialization(self, time: float) -> None:
+        self.check("fmi2EnterInitializationMode", self.raw["fmi2EnterInitializationMode"](self.fmu.component), time)
+
+    def exit_initialization(self, time: float) -> None:
+        self.check("fmi2ExitInitializationMode", self.raw["fmi2ExitInitializationMode"](self.fmu.component), time)
+
+    def set_values(self, type_: str, vrs: list[int], values: list, time: float | None) -> None:
+        """Set a few values of one type (setup and initialization only; the step loop uses :attr:`raw`)."""
+        if not vrs:
+            return
+        n = len(vrs)
+        vr_arr = (ctypes.c_uint * n)(*vrs)
+        if type_ == "String":
+            arr = (ctypes.c_char_p * n)(*[str(v).encode("utf-8") for v in values])
+            call = "fmi2SetString"
+        else:
+            arr = (C_TYPES[type_] * n)(*values)
+            call = _SET[type_]
+        self.check(call, self.raw[call](self.fmu.component, vr_arr, n, arr), time)
+
+    def get_values(self, type_: str, vrs: list[int], time: float | None) -> list:
+        n = len(vrs)
+        if not n:
+            return []
+        vr_arr = (ctypes.c_uint * n)(*vrs)
+        if type_ == "String":
+            arr = (ctypes.c_char_p * n)()
+            self.check("fmi2GetString", self.raw["fmi2GetString"](self.fmu.component, vr_arr, n, arr), time)
+            return [(s or b"").decode("utf-8", "replace") for s in arr]
+        arr = (C_TYPES[type_] * n)()
+        self.check(_GET[type_], self.raw[_GET[type_]](self.fmu.component, vr_arr, n, arr), time)
+        return [bool(x) for x in arr] if type_ == "Boolean" else list(arr)
+
+    def terminate(self) -> None:
+        """fmi2Terminate, when the instance is in a state that allows it (errors are only logged)."""
+        if self.instantiated and not self.failed and not self.terminated:
+            self.terminated = True
+            status = self.raw["fmi2Terminate"](self.fmu.component)
+            if status > 1:
+                LOG.warning("[%s] fmi2Terminate returned %s", self.name, STATUS[min(status, 5)])
+                self.failed = True
+
+    def free(self) -> None:
+        """fmi2FreeInstance and unload the library; safe to call twice.
+
+        After fmi2Fatal the FMI 2.0 standard allows no further call to the FMU, and freeing such a pythonfmu
+        instance corrupts the interpreter (measured: a segfault a few instantiations later). Such an instance is
+        abandoned instead: kept alive, never freed, its library never unloaded; its model is re-extracted before
+        the next instantiation.
+        """
+        if self.fatal and self.instantiated:
+            _ABANDONED.append((self.fmu, self._callbacks))
+            self.model.unzipdir = None  # the next instance loads a fresh copy of the binary
+            self.instantiated = False
+            self.fmu = None
+            return
+        if self.instantiated:
+            self.raw["fmi2FreeInstance"](self.fmu.component)
+            self.instantiated = False
+        if self.fmu is not None:
+            try:
+                self.fmu.freeLibrary()
+            except Exception as exc:  # unloading is best effort; the instance itself is already freed
+                LOG.debug("[%s] freeing the library failed: %s", self.name, exc)
+            self.fmu = None
+        _LIVE.pop(self._env, None)

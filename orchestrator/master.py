@@ -1,0 +1,494 @@
+"""The co-simulation master: fixed-step Jacobi and Gauss-Seidel on a time grid ``t_k = t0 + k h``.
+
+One :class:`Simulation` per loaded :class:`~orchestrator.system.System`; :meth:`Simulation.run` may be called many
+times (the FMU instances are kept and ``fmi2Reset`` between runs; after a failed run they are freed and created
+anew). Step semantics: ``fmi2DoStep(t_k, h)`` followed by ``fmi2GetReal`` gives the outputs at ``t_{k+1}``.
+
+* Jacobi: every FMU's inputs are set from the outputs at ``t_k``, then every FMU steps, then all outputs are read.
+  In a feedback loop each FMU sees the other's output of the previous communication point (a delay of one step).
+* Gauss-Seidel: FMUs step one after the other in :func:`~orchestrator.order.gauss_seidel_order`; each sees the
+  ``t_{k+1}`` outputs of those that stepped before it in this step and the ``t_k`` outputs of the others.
+
+Per step and FMU there is one ``fmi2SetReal`` (if it has connected Real inputs), one ``fmi2DoStep`` and one
+``fmi2GetReal`` on preallocated ctypes arrays; Integer/Boolean signals add one call each, only where present.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import signal
+import threading
+import time as _time
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+
+import numpy as np
+
+from . import order as _order
+from .errors import CosimError, InterruptedRun, SimulationError
+from .fmi import FmuInstance
+from .loader import parameter_layers
+from .plan import Plan, Unit, build_plan, select_variables
+from .results import ResultWriter
+from .system import System
+
+LOG = logging.getLogger("orchestrator")
+ALGORITHMS = {
+    "gauss-seidel": "gauss-seidel",
+    "gauss_seidel": "gauss-seidel",
+    "gs": "gauss-seidel",
+    "jacobi": "jacobi",
+}
+_GRID_RTOL = 1e-9  # a step "divides" an interval when n*h matches it to 1e-9 relative
+
+
+@dataclass(frozen=True)
+class RunOptions:
+    """Everything a run can be told; ``None`` means "from the SSD" (start, stop, step) or "default".
+
+    Attributes
+    ----------
+    start_time, stop_time, step : float, optional
+        Time grid [s]; the step must divide ``stop - start``.
+    algorithm : str
+        ``"gauss-seidel"`` (default) or ``"jacobi"``.
+    order : sequence of str, optional
+        Gauss-Seidel stepping order (every component once); default derived from the connection graph.
+    output_interval : float, optional
+        Time between result rows [s], a multiple of the step (default: every step).
+    variables : sequence of str, optional
+        Glob patterns of ``component.variable`` to record (default: every output).
+    output : Path, optional
+        CSV file written as the run goes.
+    keep_array : bool
+        Return the results as an array (False: CSV only, memory flat in run length).
+    check_finite : bool
+        Stop when an FMU returns NaN or Inf.
+    init_max_passes : int
+        Bound on the passes of the initialization fixed point.
+    progress : callable, optional
+        ``progress(k, n_steps)`` called about 200 times per run.
+    handle_signals : bool, optional
+        Turn SIGINT/SIGTERM into a clean stop (default: when running in the main thread).
+    """
+
+    start_time: float | None = None
+    stop_time: float | None = None
+    step: float | None = None
+    algorithm: str = "gauss-seidel"
+    order: Sequence[str] | None = None
+    output_interval: float | None = None
+    variables: Sequence[str] | None = None
+    output: Path | None = None
+    keep_array: bool = True
+    check_finite: bool = True
+    init_max_passes: int = 50
+    flush_every: int = 100
+    progress: Callable[[int, int], None] | None = None
+    handle_signals: bool | None = None
+
+
+@dataclass
+class RunInfo:
+    """What the last run did (for summaries)."""
+
+    steps: int = 0
+    n_steps: int = 0
+    start_time: float = 0.0
+    stop_time: float = 0.0
+    step: float = 0.0
+    rows: int = 0
+    wall_time: float = 0.0
+    algorithm: str = ""
+    order: list[str] = field(default_factory=list)
+    init_passes: int = 0
+    output: Path | None = None
+
+    @property
+    def simulated_time(self) -> float:
+        return self.steps * self.step
+
+    @property
+    def real_time_factor(self) -> float:
+        return self.simulated_time / self.wall_time if self.wall_time > 0 else float("inf")
+
+
+@dataclass(frozen=True)
+class Grid:
+    t0: float
+    h: float
+    n_steps: int
+    every: int  # steps between result rows
+    stop: float
+
+    @property
+    def n_rows(self) -> int:
+        return 1 + self.n_steps // self.every + (1 if self.n_steps % self.every else 0)
+
+
+def make_grid(start: float, stop: float, step: float, interval: float | None) -> Grid:
+    """Check the time grid and return it; CosimError with the reason otherwise."""
+    for name, value in (
+        ("start time", start),
+        ("stop time", stop),
+        ("step", step),
+        ("output interval", interval),
+    ):
+        if value is not None and not math.isfinite(value):
+            raise CosimError(f"{name} {value} is not a finite number")
+    if not step > 0.0:
+        raise CosimError(f"step {step:g} s must be > 0")
+    if not stop > start:
+        raise CosimError(f"stop time {stop:g} s must be after start time {start:g} s")
+    span = stop - start
+    n = round(span / step)
+    if n < 1 or abs(n * step - span) > _GRID_RTOL * span:
+        raise CosimError(
+            f"step {step:g} s does not divide the interval [{start:g}, {stop:g}] s "
+            f"({span / step:.6g} steps); choose a step that gives a whole number of steps"
+        )
+    every = 1
+    if interval is not None:
+        every = round(interval / step)
+        if every < 1 or abs(every * step - interval) > _GRID_RTOL * interval:
+            raise CosimError(f"output interval {interval:g} s is not a multiple of the step {step:g} s")
+    return Grid(start, step, n, every, stop)
+
+
+# ------------------------------------------------------------------------------------------ signals
+
+
+class _SignalGuard:
+    """While active, SIGINT/SIGTERM only set :attr:`signum`; the loop stops cleanly at the next step.
+
+    A handler that raised inside the FMU's own Python code (pythonfmu runs in this interpreter) would turn the
+    interrupt into an fmi2Fatal of whichever FMU was running. A second signal raises at once.
+    """
+
+    def __init__(self, enabled: bool | None):
+        self.enabled = threading.current_thread() is threading.main_thread() if enabled is None else enabled
+        self.signum: int | None = None
+        self._old: dict[int, object] = {}
+
+    def _handler(self, signum, frame) -> None:
+        if self.signum is not None:
+            raise InterruptedRun(signum)
+        self.signum = signum
+
+    def __enter__(self) -> _SignalGuard:
+        if self.enabled and threading.current_thread() is threading.main_thread():
+            for sig in (signal.SIGINT, signal.SIGTERM):
+                self._old[sig] = signal.signal(sig, self._handler)
+        return self
+
+    def __exit__(self, *exc) -> None:
+        for sig, old in self._old.items():
+            signal.signal(sig, old)
+        self._old.clear()
+
+
+# ---------------------------------------------------------------------------------------- simulation
+
+
+class Simulation:
+    """Runs one loaded :class:`~orchestrator.system.System`, as often as asked.
+
+    Parameters
+    ----------
+    system : System
+        From :func:`~orchestrator.loader.load_ssp`; the Simulation does not close it.
+    options : RunOptions, optional
+        Defaults for every :meth:`run`.
+    reuse : bool
+        Keep the FMU instances between runs (``fmi2Reset``) instead of freeing them after each run.
+
+    Examples
+    --------
+    >>> with load_ssp("models.ssp") as system, Simulation(system) as sim:   # doctest: +SKIP
+    ...     for k in (1.0, 2.0):
+    ...         res = sim.run(params={"controller.k": k}, stop_time=10.0)
+    """
+
+    def __init__(self, system: System, options: RunOptions | None = None, *, reuse: bool = True):
+        self.system = system
+        self.options = options or RunOptions()
+        self.reuse = reuse
+        self.info = RunInfo()
+        self._instances: dict[str, FmuInstance] | None = None
+
+    # -- lifecycle
+
+    def __enter__(self) -> Simulation:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    def close(self) -> None:
+        """Terminate and free every FMU instance."""
+        self._free_instances()
+
+    def _free_instances(self) -> None:
+        if self._instances is None:
+            return
+        instances, self._instances = self._instances, None
+        # FMI 2.0: after fmi2Fatal no function of that FMU may be called, for any of its instances
+        fatal_models = {id(inst.model) for inst in instances.values() if inst.fatal}
+        for inst in instances.values():
+            if id(inst.model) in fatal_models:
+                inst.failed = inst.fatal = True
+        for inst in instances.values():
+            try:
+                inst.terminate()
+            except Exception as exc:  # cleanup must go on for the others
+                LOG.warning("[%s] fmi2Terminate failed: %s", inst.name, exc)
+        for inst in instances.values():
+            try:
+                inst.free()
+            except Exception as exc:
+                LOG.warning("[%s] fmi2FreeInstance failed: %s", inst.name, exc)
+
+    def _start_instances(self) -> dict[str, FmuInstance]:
+        if self._instances is not None:
+            try:
+                for inst in self._instances.values():
+                    inst.reset()
+                return self._instances
+            except SimulationError as exc:
+                LOG.info("fmi2Reset failed (%s); creating the instances anew", exc)
+                self._free_instances()
+        instances: dict[str, FmuInstance] = {}
+        self._instances = instances  # so that a failure below still frees what was created
+        for comp in self.system.components:
+            comp.fmu.extract(self.system.workspace)
+            instances[comp.name] = FmuInstance(comp.fmu, comp.name)
+            instances[comp.name].instantiate()
+        return instances
+
+    # -- one run
+
+    def _options(self, options: RunOptions | None, overrides: Mapping) -> RunOptions:
+        opts = options or self.options
+        try:
+            return replace(opts, **overrides)
+        except TypeError as exc:
+            raise TypeError(f"unknown run option: {exc}") from None
+
+    def _schedule(self, opts: RunOptions) -> tuple[Grid, str, list[str]]:
+        """Time grid, algorithm and stepping order of a run (warnings for algebraic loops logged)."""
+        algorithm = ALGORITHMS.get(opts.algorithm.lower())
+        if algorithm is None:
+            raise CosimError(f"unknown algorithm '{opts.algorithm}' (choose jacobi or gauss-seidel)")
+        grid = self._grid(opts)
+        if algorithm == "jacobi":
+            return grid, algorithm, [c.name for c in self.system.components]
+        order, warnings = _order.gauss_seidel_order(self.system.components, self.system.links, opts.order)
+        for w in warnings:
+            LOG.warning("%s", w)
+        return grid, algorithm, order
+
+    def _finish_instances(self, ok: bool) -> None:
+        """After a run: terminate (kept for the next run) or, after a failure or without reuse, free all."""
+        if ok and self.reuse:
+            for inst in self._instances.values():
+                inst.terminate()
+        else:
+            self._free_instances()
+
+    def _grid(self, opts: RunOptions) -> Grid:
+        exp = self.system.experiment
+        start = opts.start_time if opts.start_time is not None else (exp.start if exp.start is not None else 0.0)
+        stop = opts.stop_time if opts.stop_time is not None else exp.stop
+        step = opts.step if opts.step is not None else exp.step
+        if stop is None:
+            raise CosimError(f"{self.system.label}: no stop time; give --stop-time or a DefaultExperiment stopTime")
+        if step is None:
+            raise CosimError(
+                f"{self.system.label}: no step size; give --step, or an OSP FixedStepAlgorithm "
+                "baseStepSize or OMSimulator FixedStepMaster stepSize annotation"
+            )
+        return make_grid(float(start), float(stop), float(step), opts.output_interval)
+
+    def run(
+        self, options: RunOptions | None = None, *, params=None, parameter_sets: Sequence = (), **overrides
+    ) -> np.ndarray | None:
+        """Simulate once; return the results (structured array, ``time`` then ``component.variable``).
+
+        ``options`` (default: the Simulation's) are updated by keyword ``overrides`` (``stop_time=...``).
+        ``params``/``parameter_sets`` are applied on top of the System's parameters for this run only.
+        Raises :class:`SimulationError` (with ``.results`` holding the rows so far), :class:`CosimError`,
+        :class:`InterruptedRun`.
+        """
+        opts = self._options(options, overrides)
+        grid, algorithm, order = self._schedule(opts)
+        extra = parameter_layers(self.system.root, parameter_sets, params) if (params or parameter_sets) else []
+        assignments = self.system.resolve_parameters(extra)
+        record = select_variables(self.system, opts.variables)
+        writer = ResultWriter(
+            [f"{c}.{v.name}" for c, v in record],
+            [v.type for _, v in record],
+            grid.n_rows if opts.keep_array else 0,
+            opts.output,
+            opts.keep_array,
+            opts.flush_every,
+        )
+        self.info = RunInfo(
+            n_steps=grid.n_steps,
+            start_time=grid.t0,
+            stop_time=grid.stop,
+            step=grid.h,
+            algorithm=algorithm,
+            order=order,
+            output=opts.output,
+        )
+        wall0 = _time.perf_counter()
+        ok = False
+        with _SignalGuard(opts.handle_signals) as guard:
+            try:
+                instances = self._start_instances()
+                plan = build_plan(self.system, instances, record, opts.check_finite)
+                units = [plan.units[n] for n in order]
+                self._initialize(units, plan, instances, grid, assignments, opts, guard)
+                self._loop(units, plan, grid, writer, algorithm, opts, guard)
+                ok = True
+            except SimulationError as exc:
+                exc.results = writer.array()  # the rows before the failure, also on disk
+                raise
+            finally:
+                writer.close()
+                self.info.rows, self.info.wall_time = writer.n, _time.perf_counter() - wall0
+                self._finish_instances(ok)
+        return writer.array()
+
+    # -- initialization
+
+    def _apply_parameters(self, instances: dict[str, FmuInstance], assignments: Mapping, t0: float) -> None:
+        groups: dict[tuple[str, str], list] = {}
+        for (comp, _), a in assignments.items():
+            groups.setdefault((comp, a.variable.type), []).append(a)
+        for (comp, type_), items in groups.items():
+            try:
+                instances[comp].set_values(type_, [a.variable.vr for a in items], [a.value for a in items], t0)
+            except SimulationError as exc:
+                names = ", ".join(f"{a.variable.name}={a.value!r}" for a in items)
+                raise SimulationError(comp, f"{exc.call}({names})", t0, exc.fmu_message, status=exc.status) from None
+
+    def _initialize(self, units: list[Unit], plan: Plan, instances, grid: Grid, assignments, opts, guard) -> None:
+        """Start values and parameters, then outputs propagated to a fixed point before the first step."""
+        t0 = grid.t0
+        for inst in instances.values():
+            inst.setup_experiment(t0, grid.stop)
+        self._apply_parameters(instances, assignments, t0)
+        for inst in instances.values():
+            inst.enter_initialization(t0)
+        passes = self._fixed_point(units, plan, t0, opts.init_max_passes, True, guard)
+        for inst in instances.values():
+            inst.exit_initialization(t0)
+        # FMUs may compute outputs in exitInitializationMode: settle once more before the first step
+        self.info.init_passes = passes + self._fixed_point(units, plan, t0, opts.init_max_passes, False, guard)
+
+    def _fixed_point(self, units, plan: Plan, t0: float, max_passes: int, in_init: bool, guard) -> int:
+        """Propagate outputs to inputs in stepping order until nothing changes; return the passes needed.
+
+        Converged when every value read changed by at most 1e-12 relative (1e-14 absolute) in a pass, and
+        every Integer/Boolean is unchanged.
+        """
+        for u in units:
+            u.pull(t0)
+        prev_r, prev_i = plan.rvals.copy(), plan.ivals.copy()
+        for p in range(1, max_passes + 1):
+            if guard.signum is not None:
+                raise InterruptedRun(guard.signum, t0)
+            for u in units:
+                if in_init and u.init_links:
+                    self._push_parameter_links(u, t0)
+                u.push(t0)
+                u.pull(t0)
+            if np.allclose(plan.rvals, prev_r, rtol=1e-12, atol=1e-14) and np.array_equal(plan.ivals, prev_i):
+                return p
+            prev_r[:], prev_i[:] = plan.rvals, plan.ivals
+        worst = int(np.argmax(np.abs(plan.rvals - prev_r))) if len(prev_r) else None
+        detail = ""
+        if worst is not None:
+            detail = f"; largest change {abs(plan.rvals[worst] - prev_r[worst]):.3g} in {self._real_name(plan, worst)}"
+        LOG.warning(
+            "initialization did not converge in %d passes%s (algebraic loop?); starting anyway",
+            max_passes,
+            detail,
+        )
+        return max_passes
+
+    @staticmethod
+    def _real_name(plan: Plan, index: int) -> str:
+        for u in plan.units.values():
+            for name in u.rnames:
+                if index == 0:
+                    return f"{u.name}.{name}"
+                index -= 1
+        return "?"
+
+    @staticmethod
+    def _push_parameter_links(u: Unit, t0: float) -> None:
+        for type_, vr, buf, j, a, b in u.init_links:
+            x = buf[j]
+            value = a * x + b if type_ == "Real" else (bool(x) if type_ == "Boolean" else int(x))
+            u.inst.set_values(type_, [vr], [value], t0)
+
+    # -- the loop
+
+    def _recorder(self, plan: Plan, writer: ResultWriter):
+        row = np.zeros(len(writer.columns))
+        n_cols = len(writer.columns) - 1
+        contiguous = len(plan.rec_int) == 0 and np.array_equal(plan.rec_real_cols, np.arange(1, n_cols + 1))
+        rvals, ivals, take = plan.rvals, plan.ivals, np.take
+        rec_r, rec_rc, rec_i, rec_ic = plan.rec_real, plan.rec_real_cols, plan.rec_int, plan.rec_int_cols
+        out = row[1:]
+
+        def record(t: float) -> None:
+            row[0] = t
+            if contiguous:
+                take(rvals, rec_r, out=out)
+            else:
+                row[rec_rc] = rvals[rec_r]
+                row[rec_ic] = ivals[rec_i]
+            writer.append(row)
+
+        return record
+
+    def _loop(self, units: list[Unit], plan: Plan, grid: Grid, writer, algorithm: str, opts, guard) -> None:
+        t0, h, n, every = grid.t0, grid.h, grid.n_steps, grid.every
+        record = self._recorder(plan, writer)
+        record(t0)
+        progress = opts.progress
+        p_every = max(1, n // 200)
+        next_p = p_every
+        jacobi = algorithm == "jacobi"
+        k = 0
+        while k < n:
+            t = t0 + k * h
+            t_next = t0 + (k + 1) * h
+            if jacobi:
+                for u in units:
+                    u.push(t)
+                for u in units:
+                    u.step(t, h)
+                for u in units:
+                    u.pull(t_next)
+            else:
+                for u in units:
+                    u.push(t)
+                    u.step(t, h)
+                    u.pull(t_next)
+            k += 1
+            self.info.steps = k
+            if k % every == 0 or k == n:
+                record(t_next)
+            if guard.signum is not None and k < n:
+                raise InterruptedRun(guard.signum, t_next)
+            if progress is not None and k >= next_p:
+                progress(k, n)
+                next_p += p_every
+        if progress is not None:
+            progress(n, n)

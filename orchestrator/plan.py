@@ -1,0 +1,272 @@
+"""Per-run buffers of the master: value-reference and value arrays of every FMU, and the copy lists between them.
+
+Built once per run by :func:`build_plan`; the step loop then only indexes preallocated ctypes arrays. All Real
+values read from the FMUs live in one numpy array (``rvals``), each FMU's part shared with the ctypes array that
+``fmi2GetReal`` writes into, so that recording a result row is one ``numpy.take``.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import fnmatch
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from .errors import CosimError, SimulationError
+from .fmi import FmuInstance
+from .system import System
+
+_INT_TYPES = ("Integer", "Enumeration", "Boolean")
+
+
+class Channel:
+    """Integer/Enumeration or Boolean signals of one FMU: one set and one get call per step, when present."""
+
+    __slots__ = (
+        "type",
+        "set_fn",
+        "get_fn",
+        "set_call",
+        "get_call",
+        "vr_in",
+        "n_in",
+        "buf_in",
+        "copies",
+        "vr_out",
+        "n_out",
+        "buf_out",
+    )
+
+    def __init__(self, type_: str, inst: FmuInstance):
+        self.type = type_
+        key = "Boolean" if type_ == "Boolean" else "Integer"
+        self.set_call, self.get_call = f"fmi2Set{key}", f"fmi2Get{key}"
+        self.set_fn, self.get_fn = inst.raw[self.set_call], inst.raw[self.get_call]
+        self.n_in = self.n_out = 0
+        self.copies: list = []
+
+    def push(self, unit: Unit, t: float) -> None:
+        buf = self.buf_in
+        for i, src, j in self.copies:
+            buf[i] = src[j]
+        if self.n_in:
+            st = self.set_fn(unit.comp, self.vr_in, self.n_in, buf)
+            if st > 1:
+                unit.inst.check(self.set_call, st, t)
+
+    def pull(self, unit: Unit, t: float) -> None:
+        if self.n_out:
+            st = self.get_fn(unit.comp, self.vr_out, self.n_out, self.buf_out)
+            if st > 1:
+                unit.inst.check(self.get_call, st, t)
+
+
+class Unit:
+    """One FMU instance with its preallocated value-reference and value arrays (built once per run)."""
+
+    __slots__ = (
+        "name",
+        "inst",
+        "comp",
+        "do_step",
+        "set_real",
+        "get_real",
+        "rvr_in",
+        "n_rin",
+        "rset",
+        "rcopy",
+        "raff",
+        "rvr_out",
+        "n_rout",
+        "rget",
+        "rnames",
+        "channels",
+        "check_finite",
+        "init_links",
+    )
+
+    def __init__(self, name: str, inst: FmuInstance, check_finite: bool):
+        self.name, self.inst, self.comp = name, inst, inst.fmu.component
+        raw = inst.raw
+        self.do_step, self.set_real, self.get_real = raw["fmi2DoStep"], raw["fmi2SetReal"], raw["fmi2GetReal"]
+        self.n_rin = self.n_rout = 0
+        self.rcopy: list = []
+        self.raff: list = []
+        self.rnames: list[str] = []
+        self.channels: list[Channel] = []
+        self.check_finite = check_finite
+        self.init_links: list = []  # (type, vr, src buffer, index, a, b) of parameter links
+
+    def push(self, t: float) -> None:
+        """Set this FMU's connected inputs from the current outputs of their sources."""
+        rset = self.rset
+        for i, src, j in self.rcopy:
+            rset[i] = src[j]
+        for i, src, j, a, b in self.raff:
+            rset[i] = a * src[j] + b
+        if self.n_rin:
+            st = self.set_real(self.comp, self.rvr_in, self.n_rin, rset)
+            if st > 1:
+                self.inst.check("fmi2SetReal", st, t)
+        for ch in self.channels:
+            ch.push(self, t)
+
+    def step(self, t: float, h: float) -> None:
+        st = self.do_step(self.comp, t, h, 1)
+        if st > 1:
+            self.inst.check("fmi2DoStep", st, t)
+
+    def pull(self, t: float) -> None:
+        """Read this FMU's outputs (and recorded variables) into its buffers."""
+        if self.n_rout:
+            st = self.get_real(self.comp, self.rvr_out, self.n_rout, self.rget)
+            if st > 1:
+                self.inst.check("fmi2GetReal", st, t)
+            if self.check_finite:
+                s = sum(self.rget)
+                if s - s:  # NaN (or Inf, since inf - inf is NaN): find which
+                    self._raise_non_finite(t)
+        for ch in self.channels:
+            ch.pull(self, t)
+
+    def _raise_non_finite(self, t: float) -> None:
+        for name, x in zip(self.rnames, self.rget, strict=False):
+            if x != x or x in (float("inf"), float("-inf")):
+                self.inst.failed = True
+                raise SimulationError(
+                    self.name,
+                    "fmi2GetReal",
+                    t,
+                    self.inst.last_message,
+                    status=f"{x!r}".replace("nan", "NaN").replace("inf", "Inf"),
+                    variable=name,
+                )
+
+
+def _vr_array(vrs: Sequence[int]):
+    return (ctypes.c_uint * max(1, len(vrs)))(*vrs)
+
+
+def _c_view(array: np.ndarray, ctype, offset: int, n: int):
+    """A ctypes array of ``n`` items sharing memory with ``array`` from item ``offset``."""
+    if n == 0:
+        return (ctype * 1)()
+    return (ctype * n).from_buffer(array, offset * array.itemsize)
+
+
+@dataclass
+class Plan:
+    """Buffers of one run: ``rvals``/``ivals`` hold every Real / integer-like value read from the FMUs."""
+
+    units: dict[str, Unit]
+    rvals: np.ndarray
+    ivals: np.ndarray
+    rec_real: np.ndarray  # indices into rvals, one per Real column
+    rec_real_cols: np.ndarray  # their column positions in a result row (time is column 0)
+    rec_int: np.ndarray
+    rec_int_cols: np.ndarray
+
+
+def _reads(system: System, record) -> dict[str, dict[str, list]]:
+    """Per component and kind (Real, Integer, Boolean): the variables read each step (link sources, records)."""
+    comps = {c.name: c for c in system.components}
+    reads: dict[str, dict[str, list]] = {c: {"Real": [], "Integer": [], "Boolean": []} for c in comps}
+    wanted = [(lk.src, comps[lk.src].fmu.variables[lk.src_var]) for lk in system.links] + list(record)
+    for comp, var in wanted:
+        kind = "Real" if var.type == "Real" else "Boolean" if var.type == "Boolean" else "Integer"
+        if var not in reads[comp][kind]:
+            reads[comp][kind].append(var)
+    return reads
+
+
+def build_plan(system: System, instances: dict[str, FmuInstance], record, check_finite: bool) -> Plan:
+    """Allocate every buffer and copy list once; the step loop only indexes into them."""
+    reads = _reads(system, record)
+    rvals = np.zeros(sum(len(r["Real"]) for r in reads.values()))
+    ivals = np.zeros(sum(len(r["Integer"]) + len(r["Boolean"]) for r in reads.values()), dtype=np.int32)
+    where: dict[tuple[str, str], tuple] = {}  # (comp, var) -> (buffer, index, index in rvals/ivals)
+    units: dict[str, Unit] = {}
+    r_off = i_off = 0
+    for name, kinds in reads.items():
+        u = units[name] = Unit(name, instances[name], check_finite)
+        rv = kinds["Real"]
+        u.rvr_out, u.n_rout, u.rnames = _vr_array([v.vr for v in rv]), len(rv), [v.name for v in rv]
+        u.rget = _c_view(rvals, ctypes.c_double, r_off, len(rv))
+        where.update({(name, v.name): (u.rget, j, r_off + j) for j, v in enumerate(rv)})
+        r_off += len(rv)
+        for kind in ("Integer", "Boolean"):
+            iv = kinds[kind]
+            ch = Channel(kind, instances[name])
+            ch.vr_out, ch.n_out = _vr_array([v.vr for v in iv]), len(iv)
+            ch.buf_out = _c_view(ivals, ctypes.c_int, i_off, len(iv))
+            where.update({(name, v.name): (ch.buf_out, j, i_off + j) for j, v in enumerate(iv)})
+            i_off += len(iv)
+            u.channels.append(ch)
+    _wire_inputs(system, {c.name: c for c in system.components}, units, where)
+    for u in units.values():
+        u.channels = [ch for ch in u.channels if ch.n_in or ch.n_out]
+    rec_r = [(col, where[(c, v.name)][2]) for col, (c, v) in enumerate(record, 1) if v.type == "Real"]
+    rec_i = [(col, where[(c, v.name)][2]) for col, (c, v) in enumerate(record, 1) if v.type != "Real"]
+
+    def idx(pairs, i):
+        return np.array([p[i] for p in pairs], dtype=np.intp)
+
+    return Plan(units, rvals, ivals, idx(rec_r, 1), idx(rec_r, 0), idx(rec_i, 1), idx(rec_i, 0))
+
+
+def _wire_inputs(system: System, comps, units: dict[str, Unit], where) -> None:
+    """Per consumer: the arrays it sets each step and the copies that fill them from the producers' buffers."""
+    incoming: dict[str, list] = {name: [] for name in comps}
+    for lk in system.links:
+        incoming[lk.dst].append(lk)
+    for name, links in incoming.items():
+        u = units[name]
+        fmu_vars = comps[name].fmu.variables
+        real = [lk for lk in links if not lk.parameter and fmu_vars[lk.dst_var].type == "Real"]
+        u.rvr_in, u.n_rin = _vr_array([fmu_vars[lk.dst_var].vr for lk in real]), len(real)
+        u.rset = (ctypes.c_double * max(1, len(real)))()
+        for i, lk in enumerate(real):
+            buf, j, _ = where[(lk.src, lk.src_var)]
+            if lk.identity:
+                u.rcopy.append((i, buf, j))
+            else:
+                u.raff.append((i, buf, j, lk.a, lk.b))
+        for ch in u.channels:
+            mine = [
+                lk
+                for lk in links
+                if not lk.parameter
+                and fmu_vars[lk.dst_var].type != "Real"
+                and (fmu_vars[lk.dst_var].type == "Boolean") == (ch.type == "Boolean")
+            ]
+            ch.vr_in, ch.n_in = _vr_array([fmu_vars[lk.dst_var].vr for lk in mine]), len(mine)
+            ch.buf_in = (ctypes.c_int * max(1, len(mine)))()
+            ch.copies = [(i, *where[(lk.src, lk.src_var)][:2]) for i, lk in enumerate(mine)]
+        for lk in links:
+            if lk.parameter:
+                var = fmu_vars[lk.dst_var]
+                buf, j, _ = where[(lk.src, lk.src_var)]
+                u.init_links.append((var.type, var.vr, buf, j, lk.a, lk.b))
+
+
+def select_variables(system: System, patterns: Sequence[str] | None) -> list[tuple[str, object]]:
+    """``(component, Variable)`` to record: every output by default, else those matching the glob patterns."""
+    candidates = [
+        (c.name, v) for c in system.components for v in c.fmu.variables.values() if v.type in ("Real", *_INT_TYPES)
+    ]
+    if not patterns:
+        return [(c, v) for c, v in candidates if v.causality == "output"]
+    out, seen = [], set()
+    for pat in patterns:
+        hits = [(c, v) for c, v in candidates if fnmatch.fnmatchcase(f"{c}.{v.name}", pat)]
+        if not hits:
+            raise CosimError(
+                f"--variables '{pat}' matches no variable (outputs are e.g. {', '.join(system.variable_names()[:5])})"
+            )
+        for c, v in hits:
+            if (c, v.name) not in seen:
+                seen.add((c, v.name))
+                out.append((c, v))
+    return out

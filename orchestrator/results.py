@@ -1,0 +1,136 @@
+"""Results as the run goes: a CSV file written row by row, and optionally an in-memory array.
+
+CSV format: a header ``time,component.variable,...`` then one row per output time; Reals are written with
+``repr`` (shortest text that reads back to the same double), Integers and Booleans as integers. The file is
+flushed every ``flush_every`` rows and closed (flushed) on success, error and interrupt alike.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+from collections.abc import Sequence
+from pathlib import Path
+
+import numpy as np
+
+from .errors import CosimError
+
+_DTYPES = {"Real": np.float64, "Integer": np.int64, "Enumeration": np.int64, "Boolean": np.bool_}
+
+
+class ResultWriter:
+    """Collect rows ``(time, values...)``; stream them to ``path`` and/or keep them in memory.
+
+    Parameters
+    ----------
+    columns : sequence of str
+        Variable column names (``component.variable``); ``time`` is added first.
+    types : sequence of str
+        FMI type of each column (``Real``, ``Integer``, ``Boolean``, ``Enumeration``).
+    n_rows : int
+        Number of rows the run will produce (preallocates the array).
+    path : Path, optional
+        CSV file to write; parent folders are created.
+    keep : bool
+        Keep an in-memory array (memory grows with the run); False keeps memory flat.
+    flush_every : int
+        Rows between flushes of the CSV file.
+    """
+
+    def __init__(
+        self,
+        columns: Sequence[str],
+        types: Sequence[str],
+        n_rows: int,
+        path: Path | None = None,
+        keep: bool = True,
+        flush_every: int = 100,
+    ):
+        self.columns = ["time", *columns]
+        self.types = ["Real", *types]
+        self.n = 0
+        self.path = Path(path) if path is not None else None
+        try:
+            self._data = np.empty((n_rows, len(self.columns))) if keep else None
+        except (MemoryError, ValueError):
+            gib = n_rows * len(self.columns) * 8 / 2**30
+            raise CosimError(
+                f"keeping {n_rows} result rows would need {gib:.3g} GiB of memory; write a CSV only "
+                "(keep_array=False) or use a longer output interval"
+            ) from None
+        self._flush_every = max(1, int(flush_every))
+        self._file = None
+        self._fmt = ",".join("%d" if t != "Real" else "%r" for t in self.types) + "\n"
+        if self.path is not None:
+            try:
+                self.path.parent.mkdir(parents=True, exist_ok=True)
+                self._file = open(self.path, "w", newline="", buffering=1 << 16)
+            except OSError as exc:
+                raise CosimError(f"{self.path}: cannot write results ({exc.strerror})") from None
+            header = io.StringIO()
+            csv.writer(header, lineterminator="\n").writerow(self.columns)
+            self._file.write(header.getvalue())
+
+    def append(self, row: np.ndarray) -> None:
+        """Add one row (``row[0]`` is the time); ``row`` may be reused by the caller afterwards."""
+        if self._data is not None:
+            if self.n >= len(self._data):  # more rows than planned (should not happen): grow
+                self._data = np.concatenate([self._data, np.empty_like(self._data[: max(1, len(self._data))])])
+            self._data[self.n] = row
+        if self._file is not None:
+            self._file.write(self._fmt % tuple(row.tolist()))
+            if (self.n + 1) % self._flush_every == 0:
+                self._file.flush()
+        self.n += 1
+
+    def close(self) -> None:
+        """Flush and close the CSV file (idempotent)."""
+        if self._file is not None:
+            try:
+                self._file.flush()
+            finally:
+                self._file.close()
+                self._file = None
+
+    def array(self) -> np.ndarray | None:
+        """The rows so far as a structured array (None when ``keep`` was False)."""
+        if self._data is None:
+            return None
+        return to_structured(self._data[: self.n], self.columns, self.types)
+
+
+def to_structured(data: np.ndarray, columns: Sequence[str], types: Sequence[str]) -> np.ndarray:
+    """Plain 2-D float rows as a structured array with one typed field per column."""
+    dtype = np.dtype([(c, _DTYPES.get(t, np.float64)) for c, t in zip(columns, types, strict=True)])
+    out = np.empty(len(data), dtype=dtype)
+    for i, c in enumerate(columns):
+        out[c] = data[:, i]
+    return out
+
+
+def read_results(path: str | Path) -> np.ndarray:
+    """Read a results CSV back as a structured array (Real columns float, integer-only columns int)."""
+    path = Path(path)
+    try:
+        with open(path, newline="") as f:
+            reader = csv.reader(f)
+            header = next(reader, None)
+            rows = [r for r in reader if r]
+    except OSError as exc:
+        raise CosimError(f"{path}: cannot read ({exc.strerror})") from None
+    if not header or header[0] != "time":
+        raise CosimError(f"{path}: not a results file (the first column must be 'time')")
+    try:
+        data = np.array([[float(x) for x in r] for r in rows], dtype=float).reshape(len(rows), len(header))
+    except ValueError as exc:
+        raise CosimError(f"{path}: malformed results row ({exc})") from None
+    types = ["Real"] + [
+        "Integer" if rows and all(_is_int(r[i]) for r in rows) else "Real" for i in range(1, len(header))
+    ]
+    return to_structured(data, header, types)
+
+
+def _is_int(text: str) -> bool:
+    """Was this written as an integer (``%d``: Integer/Boolean columns) rather than a Real (``repr``)?"""
+    return text.lstrip("-").isdigit()

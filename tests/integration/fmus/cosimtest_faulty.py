@@ -1,0 +1,50 @@
+"""Test FMU: fails on purpose at a chosen time, in a chosen way (for the master's fault handling)."""
+
+import math
+import time
+
+from cosimtest_faulty_lib.fmi_support import Var, log_error, register_variables
+from pythonfmu import Fmi2Slave
+
+NONE, DISCARD, RAISE, NAN, INF, RAISE_AT_INIT = range(6)
+
+
+class Faulty(Fmi2Slave):
+    """y = u + t until t_fault; then, by mode: 1 discard, 2 raise, 3 NaN, 4 Inf (5: raise at init)."""
+
+    VARIABLES = [
+        Var("mode", "parameter", "", "0 none, 1 discard, 2 raise, 3 NaN, 4 Inf, 5 raise at init", kind=int),
+        Var("t_fault", "parameter", "s", "time of the fault"),
+        Var("delay", "parameter", "s", "wall-clock sleep per step (to test interrupts)"),
+        Var("u", "input", "", "input signal"),
+        Var("y", "output", "", "u + t, or the fault", depends_on=()),
+    ]
+
+    def __init__(self, **kwargs):
+        super().__init__(**kwargs)
+        self.mode = NONE
+        self.t_fault = 0.5
+        self.delay = 0.0
+        self.u = 0.0
+        self.y = 0.0
+        register_variables(self, self.VARIABLES)
+
+    def exit_initialization_mode(self):
+        if self.mode == RAISE_AT_INIT:
+            raise RuntimeError("deliberate failure in exit_initialization_mode")
+
+    def do_step(self, current_time, step_size):
+        if self.delay > 0.0:
+            time.sleep(self.delay)
+        t = current_time + step_size
+        if t > self.t_fault + 1e-12:
+            if self.mode == DISCARD:
+                log_error(self, f"deliberate discard at t={current_time:g} (100% planned)")
+                return False
+            if self.mode == RAISE:
+                raise RuntimeError(f"deliberate exception at t={current_time:g}")
+            if self.mode in (NAN, INF):
+                self.y = math.nan if self.mode == NAN else math.inf
+                return True
+        self.y = self.u + t
+        return True
