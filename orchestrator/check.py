@@ -72,18 +72,25 @@ def check_links(components: Sequence[ComponentModel], links: Sequence[Link]) -> 
     return problems
 
 
-def unconnected_inputs(components: Sequence[ComponentModel], links: Sequence[Link]) -> list[str]:
-    """Warnings for FMU inputs that no link drives."""
+def unconnected_inputs(components: Sequence[ComponentModel], links: Sequence[Link]) -> tuple[list[str], list[str]]:
+    """(warnings, notes) for FMU inputs that no link drives.
+
+    An input the SSD declares as a connector but leaves unconnected is probably a wiring mistake: a warning. An
+    input the SSD does not even declare was left out on purpose (e.g. an FMU with alternative input sets): a
+    note, shown by ``cosim check`` and ``cosim info`` and with ``-v``, not on every run.
+    """
     driven = {(lk.dst, lk.dst_var) for lk in links}
-    warnings = []
+    warnings, notes = [], []
     for comp in components:
         for var in comp.fmu.variables.values():
             if var.causality == "input" and (comp.name, var.name) not in driven:
-                warnings.append(
-                    f"component '{comp.name}': input '{var.name}' is not connected; it keeps its "
-                    f"start value {var.start!r} unless a parameter sets it"
+                declared = var.name in comp.connectors
+                (warnings if declared else notes).append(
+                    f"component '{comp.name}': input '{var.name}' is not connected"
+                    + ("" if declared else " (not a connector of the SSD)")
+                    + f"; it keeps its start value {var.start!r} unless a parameter sets it"
                 )
-    return warnings
+    return warnings, notes
 
 
 def validate_fmu_files(components: Sequence[ComponentModel]) -> list[str]:

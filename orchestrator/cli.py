@@ -394,7 +394,7 @@ def _register_extensions(sub, common) -> None:
         try:
             ep.load()(sub, common)
         except (ImportError, AttributeError) as exc:
-            LOG.debug("cosim extension %s not loaded: %s", ep.name, exc)
+            LOG.warning("cosim extension '%s' (%s) not loaded: %s", ep.name, ep.value, exc)
 
 
 def _raise_interrupt(signum, frame):

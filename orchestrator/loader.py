@@ -135,7 +135,7 @@ def _load(path, workspace, ssd_name, parameter_sets, param_values, limits, valid
     problems += check.check_links(flat.components, links)
     if validate_fmus:
         problems += check.validate_fmu_files(flat.components)
-    warnings = check.unconnected_inputs(flat.components, links)
+    warnings, notes = check.unconnected_inputs(flat.components, links)
     base_units = {name: u for f in fmus.values() for name, u in f.units.items()}
     base_units.update(doc.units)
     layers = params.binding_layers(flat.binding_owners)
@@ -158,6 +158,8 @@ def _load(path, workspace, ssd_name, parameter_sets, param_values, limits, valid
         raise ValidationError(problems, label)
     for w in warnings:
         LOG.warning("%s", w)
+    for n in notes:
+        LOG.info("%s", n)
     return System(
         name=doc.system.name,
         label=label,
@@ -168,7 +170,7 @@ def _load(path, workspace, ssd_name, parameter_sets, param_values, limits, valid
         system_inputs=system_inputs,
         layers=layers,
         parameters=assignments,
-        warnings=warnings,
+        warnings=warnings + notes,
         workspace=workspace,
         units=base_units,
     )

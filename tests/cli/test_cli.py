@@ -33,7 +33,7 @@ def test_run_writes_results_and_a_summary(ssp, tmp_path, capsys):
     captured = capsys.readouterr()
     assert captured.out.startswith("ok: 10 steps of 0.1 s (gauss-seidel), 1 s simulated in ")
     assert "real-time factor" in captured.out and f"11 rows in {out}" in captured.out
-    assert "warning: component 'gain': input 'n' is not connected" in captured.err
+    assert "input 'n' is not connected" not in captured.err  # not an SSD connector: a note, not a warning
     assert "it/s" not in captured.err  # no progress bar when stderr is not a terminal
     r = read_results(out)
     np.testing.assert_allclose(r["gain.y"], 2.0 * r["signal.y"], rtol=1e-15)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import logging
 import re
 import stat
 import sys
@@ -238,13 +239,28 @@ def test_wiring_problems_are_all_listed_with_component_and_connector(tmp_path, t
     assert len(problems) == 7, problems
 
 
-def test_unconnected_inputs_are_warnings(tmp_path, test_fmus):
-    with load_ssp(write(tmp_path, signal_gain_ssd(), test_fmus)) as system:
-        assert system.warnings == [
-            "component 'gain': input 'n' is not connected; it keeps its start value 0 unless a parameter sets it",
-            "component 'gain': input 'enable' is not connected; it keeps its start value True unless a parameter "
-            "sets it",
-        ]
+def test_unconnected_inputs_are_notes_unless_declared_as_connectors(tmp_path, test_fmus, caplog):
+    with caplog.at_level(logging.INFO, logger="orchestrator"):
+        with load_ssp(write(tmp_path, signal_gain_ssd(), test_fmus)) as system:
+            assert system.warnings == [
+                "component 'gain': input 'n' is not connected (not a connector of the SSD); it keeps its start "
+                "value 0 unless a parameter sets it",
+                "component 'gain': input 'enable' is not connected (not a connector of the SSD); it keeps its "
+                "start value True unless a parameter sets it",
+            ]
+    # left out of the SSD on purpose: reported, but not as a warning on every run
+    assert {r.levelno for r in caplog.records if "not connected" in r.getMessage()} == {logging.INFO}
+
+
+def test_unconnected_declared_connector_is_a_warning(tmp_path, test_fmus, caplog):
+    extra = (k.connector("n", "input", "Integer"),)
+    with caplog.at_level(logging.INFO, logger="orchestrator"):
+        with load_ssp(write(tmp_path / "d", signal_gain_ssd(extra_gain_connectors=extra), test_fmus)) as system:
+            assert system.warnings[0] == (
+                "component 'gain': input 'n' is not connected; it keeps its start value 0 unless a parameter sets it"
+            )
+    levels = {r.getMessage().split("'")[3]: r.levelno for r in caplog.records if "not connected" in r.getMessage()}
+    assert levels == {"n": logging.WARNING, "enable": logging.INFO}
 
 
 # ---------------------------------------------------------------------------------------- archives
