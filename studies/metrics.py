@@ -63,9 +63,7 @@ def time_at_limit(t: np.ndarray, y: np.ndarray, limit: float, rel_tol: float = 1
     return float(np.sum(np.diff(t)[at]))
 
 
-def estimate_convergence(
-    t: np.ndarray, x: np.ndarray, x_hat: np.ndarray, t_start: float, tol: float
-) -> float:
+def estimate_convergence(t: np.ndarray, x: np.ndarray, x_hat: np.ndarray, t_start: float, tol: float) -> float:
     """Time after ``t_start`` from which ``|x_hat - x| <= tol`` holds to the end (``inf`` if it never does)."""
     w = t >= t_start - 1e-12
     err = np.abs(x_hat[w] - x[w]) > tol

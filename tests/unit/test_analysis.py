@@ -48,3 +48,39 @@ def test_metrics_of_a_synthetic_run_match_closed_form():
 def test_display_converts_angles_to_degrees_only():
     shown = to_display({"sse_theta": math.radians(1.0), "settling_theta": 2.0, "peak_rate": math.radians(100)})
     assert shown == pytest.approx({"sse_theta_deg": 1.0, "settling_theta": 2.0, "peak_rate_deg_s": 100.0})
+
+
+def test_added_metrics_of_a_synthetic_run_match_closed_form():
+    data = synthetic_run()
+    m = run_metrics(data, Timing())
+    # the step back at 8 s is the same first-order lag
+    assert m["settling_off_phi"] == pytest.approx(0.3 * math.log(50), abs=1e-3)
+    # error at the last sample before 8 s: amp exp(-(7.999 - 2)/0.3)
+    assert m["err_end_theta"] == pytest.approx(math.radians(4) * math.exp(-5.999 / 0.3), rel=1e-9)
+    assert m["peak_err_unc"] == max(m[f"peak_err_unc_{c}"] for c in CHANNELS)
+    assert m["t_peak_yaw"] == 0.0  # no yaw motion: the first sample is a peak of zero
+    # the estimate's lag is the same whether or not the window ends at 8 s
+    assert m["eso_conv_hold_theta"] == pytest.approx(m["eso_conv_theta"], abs=1e-12)
+
+
+def test_windows_without_samples_give_nan_not_an_error():
+    short = synthetic_run(t_end=3.0)
+    m = run_metrics(short, Timing())
+    assert math.isnan(m["sse_theta"]) and math.isnan(m["err_end_theta"]) and math.isnan(m["peak_err_unc"])
+    assert math.isnan(m["settling_off_theta"]) and math.isnan(m["eso_conv_theta"])
+    # judged on [2, 3) s: at 3 s the lag is still exp(-1/0.3) = 3.6 % > 2 % away
+    assert m["settling_theta"] == math.inf
+
+
+def test_timing_from_parameters_reads_the_system_values():
+    from studies.analysis import timing_from_parameters
+
+    values = {
+        ("command", "theta_t_on"): 1.0,
+        ("command", "theta_t_off"): 4.0,
+        ("plant", "t_uncertainty"): 3.0,
+        ("plant", "delta_max_dr"): math.radians(15.0),
+    }
+    t = timing_from_parameters(values)
+    assert (t.t_on, t.t_off, t.t_uncertainty) == (1.0, 4.0, 3.0)
+    assert t.delta_max == pytest.approx(math.radians(15.0)) and t.rate_max == pytest.approx(math.radians(100.0))
