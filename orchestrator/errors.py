@@ -83,6 +83,22 @@ class SimulationError(CosimError, RuntimeError):
         super().__init__(text)
 
 
+class StepTimeoutError(SimulationError):
+    """An FMU call in the step loop did not return within the step time limit (``RunOptions.step_timeout``).
+
+    Attributes
+    ----------
+    limit : float
+        The limit [s of wall time]; the other attributes are :class:`SimulationError`'s (``status`` "timeout").
+    """
+
+    def __init__(self, component: str, time: float | None, limit: float, *, call: str = "fmi2DoStep"):
+        super().__init__(component, call, time, status="timeout")
+        self.limit = limit
+        when = f" at t={time:.10g} s" if time is not None else ""
+        self.args = (f"{component}: {call} did not return within the step time limit of {limit:g} s{when}",)
+
+
 class InterruptedRun(KeyboardInterrupt):
     """The run was stopped by SIGINT or SIGTERM; results up to :attr:`time` are flushed.
 

@@ -15,8 +15,10 @@ Per step and FMU there is one ``fmi2SetReal`` (if it has connected Real inputs),
 
 from __future__ import annotations
 
+import ctypes
 import logging
 import math
+import os
 import signal
 import threading
 import time as _time
@@ -27,7 +29,7 @@ from pathlib import Path
 import numpy as np
 
 from . import order as _order
-from .errors import CosimError, InterruptedRun, SimulationError
+from .errors import CosimError, InterruptedRun, SimulationError, StepTimeoutError
 from .fmi import FmuInstance
 from .loader import parameter_layers
 from .plan import Plan, Unit, build_plan, select_variables
@@ -42,6 +44,7 @@ ALGORITHMS = {
     "jacobi": "jacobi",
 }
 _GRID_RTOL = 1e-9  # a step "divides" an interval when n*h matches it to 1e-9 relative
+_HANG_GRACE = 2.0  # s a timed-out run gets to unwind before the watchdog decides the FMU cannot be interrupted
 
 
 @dataclass(frozen=True)
@@ -72,6 +75,10 @@ class RunOptions:
         ``progress(k, n_steps)`` called about 200 times per run.
     handle_signals : bool, optional
         Turn SIGINT/SIGTERM into a clean stop (default: when running in the main thread).
+    step_timeout : float, optional
+        Wall-time limit [s] of each FMU's step (``fmi2SetReal``, ``fmi2DoStep``, ``fmi2GetReal``) in the step
+        loop; a hung FMU then stops the run with a :class:`~orchestrator.errors.StepTimeoutError`, or ends the
+        process if it cannot be interrupted (see :class:`_StepWatchdog`). Default: no limit.
     """
 
     start_time: float | None = None
@@ -88,6 +95,7 @@ class RunOptions:
     flush_every: int = 100
     progress: Callable[[int, int], None] | None = None
     handle_signals: bool | None = None
+    step_timeout: float | None = None
 
 
 @dataclass
@@ -187,6 +195,124 @@ class _SignalGuard:
         for sig, old in self._old.items():
             signal.signal(sig, old)
         self._old.clear()
+
+
+# ------------------------------------------------------------------------------------- step time limit
+
+
+class _StepTimeout(BaseException):
+    """Raised by the watchdog, asynchronously, in the thread running the step loop.
+
+    A BaseException, so that an FMU's own ``except Exception`` does not swallow it.
+    """
+
+
+# PyThreadState_SetAsyncExc(thread id, exception class), and with NULL to cancel one not yet delivered
+_ASYNC_RAISE = ctypes.PYFUNCTYPE(ctypes.c_int, ctypes.c_ulong, ctypes.py_object)(
+    ("PyThreadState_SetAsyncExc", ctypes.pythonapi)
+)
+_ASYNC_CANCEL = ctypes.PYFUNCTYPE(ctypes.c_int, ctypes.c_ulong, ctypes.c_void_p)(
+    ("PyThreadState_SetAsyncExc", ctypes.pythonapi)
+)
+
+
+def _step_limit(value) -> float | None:
+    """``RunOptions.step_timeout`` checked: None, or a positive finite number of seconds."""
+    if value is None:
+        return None
+    try:
+        limit = float(value)
+    except (TypeError, ValueError):
+        limit = math.nan
+    if not (math.isfinite(limit) and limit > 0.0):
+        raise CosimError(f"step timeout {value!r} s must be a positive number of seconds")
+    return limit
+
+
+class _StepWatchdog:
+    """Per-step wall-time limit: a thread that watches the step loop's progress (``RunOptions.step_timeout``).
+
+    The loop stores the step index :attr:`k` and the :attr:`unit` it is calling (attribute stores, no lock).
+    When neither has changed for longer than the limit (checked every ``limit/10``, 10-250 ms):
+
+    1. :class:`_StepTimeout` is raised asynchronously in the loop's thread. An FMU running Python code
+       (pythonfmu runs in this interpreter) gets it inside that code and returns fmi2Fatal, so the run stops
+       like any other FMU fault: :class:`StepTimeoutError`, results kept, instances freed (the timed-out one
+       abandoned, as after every fmi2Fatal);
+    2. if the loop has not come back within ``_HANG_GRACE`` s, the FMU is stuck where nothing in the process
+       can reach it (native code, a blocking system call): the results file is closed, the temporary
+       directory removed, the error written to stderr and the process ended with ``os._exit(1)``. The hung
+       instance is never freed.
+
+    The asynchronous exception is lost if it lands in Python code called back from C (the FMU's logger: ctypes
+    ignores exceptions in callbacks); the loop therefore also raises :class:`_StepTimeout` itself at its next
+    step once :attr:`error` is set. The exception is set at most once, so a second :meth:`stop` always
+    completes.
+
+    Not covered: native code that hangs holding the GIL (this thread never runs again), and instantiation and
+    initialization (only the step loop is watched).
+    """
+
+    def __init__(self, limit: float, grid: Grid, system: System, writer: ResultWriter, output: Path | None):
+        self.limit = limit
+        self.poll = min(max(limit / 10.0, 0.01), 0.25)
+        self.k = 0
+        self.unit: Unit | None = None
+        self.error: StepTimeoutError | None = None
+        self._grid, self._system, self._writer, self._output = grid, system, writer, output
+        self._tid = threading.get_ident()
+        self._lock = threading.Lock()
+        self._done = threading.Event()
+        self._stopped = False
+        self._thread = threading.Thread(target=self._watch, name="cosim-step-watchdog", daemon=True)
+
+    def start(self) -> None:
+        self._thread.start()
+
+    def stop(self) -> None:
+        """Disarm (idempotent, from the loop's thread); cancels a timeout exception not yet delivered."""
+        with self._lock:
+            self._stopped = True
+            fired = self.error is not None
+        self._done.set()
+        if fired:
+            _ASYNC_CANCEL(self._tid, None)
+
+    def _watch(self) -> None:
+        last_k, last_unit, since = -1, None, _time.perf_counter()
+        while not self._done.wait(self.poll):
+            k, unit, now = self.k, self.unit, _time.perf_counter()
+            if k != last_k or unit is not last_unit:
+                last_k, last_unit, since = k, unit, now  # a call began at or before `since`: never early
+            elif now - since >= self.limit:
+                self._fire(unit, k)
+                return
+
+    def _fire(self, unit: Unit | None, k: int) -> None:
+        with self._lock:
+            if self._stopped:
+                return
+            self.error = StepTimeoutError(unit.name if unit else "?", self._grid.t0 + k * self._grid.h, self.limit)
+            _ASYNC_RAISE(self._tid, _StepTimeout)
+        if not self._done.wait(_HANG_GRACE):
+            self._exit_process()
+
+    def _exit_process(self) -> None:
+        """Last resort for a call nothing can interrupt: keep what can be kept, say why, end the process."""
+        where = f"; results up to the failure in {self._output}" if self._output else ""
+        text = (
+            f"error: {self.error}; it cannot be interrupted (native code or a blocking call): ending the process "
+            f"without freeing the FMU instance{where}\n"
+        )
+        for action in (self._writer.close, self._system.workspace.close):
+            try:
+                action()
+            except Exception as exc:  # the exit must happen whatever fails here
+                text += f"error: cleanup after the timeout failed: {exc}\n"
+        try:
+            os.write(2, text.encode("utf-8", "replace"))  # not logging: a hung thread may hold its locks
+        finally:
+            os._exit(1)
 
 
 # ---------------------------------------------------------------------------------------- simulation
@@ -323,6 +449,7 @@ class Simulation:
         """
         opts = self._options(options, overrides)
         grid, algorithm, order = self._schedule(opts)
+        limit = _step_limit(opts.step_timeout)
         extra = parameter_layers(self.system.root, parameter_sets, params) if (params or parameter_sets) else []
         assignments = self.system.resolve_parameters(extra)
         record = select_variables(self.system, opts.variables)
@@ -343,6 +470,7 @@ class Simulation:
             order=order,
             output=opts.output,
         )
+        watchdog = _StepWatchdog(limit, grid, self.system, writer, opts.output) if limit else None
         wall0 = _time.perf_counter()
         ok = False
         with _SignalGuard(opts.handle_signals) as guard:
@@ -351,16 +479,28 @@ class Simulation:
                 plan = build_plan(self.system, instances, record, opts.check_finite)
                 units = [plan.units[n] for n in order]
                 self._initialize(units, plan, instances, grid, assignments, opts, guard)
-                self._loop(units, plan, grid, writer, algorithm, opts, guard)
+                self._watched_loop(units, plan, grid, writer, algorithm, opts, guard, watchdog)
                 ok = True
-            except SimulationError as exc:
-                exc.results = writer.array()  # the rows before the failure, also on disk
-                raise
+            except (SimulationError, _StepTimeout) as exc:
+                err = self._run_error(exc, watchdog)
+                err.results = writer.array()  # the rows before the failure, also on disk
+                if err is exc:
+                    raise
+                raise err from None
             finally:
                 writer.close()
                 self.info.rows, self.info.wall_time = writer.n, _time.perf_counter() - wall0
                 self._finish_instances(ok)
         return writer.array()
+
+    @staticmethod
+    def _run_error(exc: BaseException, watchdog: _StepWatchdog | None) -> SimulationError:
+        """What a failed run raises: the StepTimeoutError if the watchdog fired (the FMU's fatal is its effect)."""
+        if watchdog is not None:
+            watchdog.stop()  # again: the first stop may have been cut short by the (single) timeout exception
+            if watchdog.error is not None:
+                return watchdog.error
+        return exc
 
     # -- initialization
 
@@ -457,7 +597,20 @@ class Simulation:
 
         return record
 
-    def _loop(self, units: list[Unit], plan: Plan, grid: Grid, writer, algorithm: str, opts, guard) -> None:
+    def _watched_loop(self, units, plan, grid, writer, algorithm, opts, guard, watchdog) -> None:
+        """:meth:`_loop`, with the step time limit's watchdog armed around it when there is one."""
+        if watchdog is None:
+            self._loop(units, plan, grid, writer, algorithm, opts, guard, None)
+            return
+        watchdog.start()
+        try:
+            self._loop(units, plan, grid, writer, algorithm, opts, guard, watchdog)
+        finally:
+            watchdog.stop()
+        if watchdog.error is not None:  # the last step timed out and the exception was swallowed
+            raise _StepTimeout
+
+    def _loop(self, units: list[Unit], plan: Plan, grid: Grid, writer, algorithm: str, opts, guard, wd) -> None:
         t0, h, n, every = grid.t0, grid.h, grid.n_steps, grid.every
         record = self._recorder(plan, writer)
         record(t0)
@@ -469,15 +622,23 @@ class Simulation:
         while k < n:
             t = t0 + k * h
             t_next = t0 + (k + 1) * h
+            if wd is not None:
+                if wd.error is not None:  # timed out, but the exception was swallowed (a ctypes callback)
+                    raise _StepTimeout
+                wd.k = k  # progress marks for the step time limit (two stores; no lock)
             if jacobi:
                 for u in units:
                     u.push(t)
                 for u in units:
+                    if wd is not None:
+                        wd.unit = u
                     u.step(t, h)
                 for u in units:
                     u.pull(t_next)
             else:
                 for u in units:
+                    if wd is not None:
+                        wd.unit = u
                     u.push(t)
                     u.step(t, h)
                     u.pull(t_next)

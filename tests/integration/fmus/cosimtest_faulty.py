@@ -6,14 +6,24 @@ import time
 from cosimtest_faulty_lib.fmi_support import Var, log_error, register_variables
 from pythonfmu import Fmi2Slave
 
-NONE, DISCARD, RAISE, NAN, INF, RAISE_AT_INIT = range(6)
+NONE, DISCARD, RAISE, NAN, INF, RAISE_AT_INIT, HANG, BLOCK = range(8)
 
 
 class Faulty(Fmi2Slave):
-    """y = u + t until t_fault; then, by mode: 1 discard, 2 raise, 3 NaN, 4 Inf (5: raise at init)."""
+    """y = u + t until t_fault; then, by mode: 1 discard, 2 raise, 3 NaN, 4 Inf (5: raise at init), 6 hang.
+
+    Mode 6 hangs in a Python busy loop (the master can interrupt it: pythonfmu runs it in the host's interpreter);
+    mode 7 blocks in one long system call, as a hung native FMU would (nothing in the process can interrupt it).
+    """
 
     VARIABLES = [
-        Var("mode", "parameter", "", "0 none, 1 discard, 2 raise, 3 NaN, 4 Inf, 5 raise at init", kind=int),
+        Var(
+            "mode",
+            "parameter",
+            "",
+            "0 none, 1 discard, 2 raise, 3 NaN, 4 Inf, 5 raise at init, 6 hang (busy loop), 7 hang (blocked)",
+            kind=int,
+        ),
         Var("t_fault", "parameter", "s", "time of the fault"),
         Var("delay", "parameter", "s", "wall-clock sleep per step (to test interrupts)"),
         Var("u", "input", "", "input signal"),
@@ -43,6 +53,11 @@ class Faulty(Fmi2Slave):
                 return False
             if self.mode == RAISE:
                 raise RuntimeError(f"deliberate exception at t={current_time:g}")
+            if self.mode == HANG:
+                while True:  # a bug that never returns, in Python code
+                    pass
+            if self.mode == BLOCK:
+                time.sleep(3600.0)  # one blocking call: the GIL is released, no Python code runs
             if self.mode in (NAN, INF):
                 self.y = math.nan if self.mode == NAN else math.inf
                 return True
