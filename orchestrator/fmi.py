@@ -51,6 +51,9 @@ _SET = {
 }
 
 
+_PYTHONFMU_GENERIC = "Fatal py exception encountered"
+
+
 @dataclass(frozen=True)
 class Variable:
     """One ScalarVariable of an FMU, with types resolved through its declaredType."""
@@ -231,6 +234,7 @@ class FmuInstance:
         self.model = model
         self.name = name
         self.last_message = ""
+        self._last_status = 0
         self.failed = False
         self.fatal = False
         self.instantiated = False
@@ -266,8 +270,12 @@ class FmuInstance:
 
     def _on_log(self, status: int, message: bytes | None) -> None:
         text = _one_line(message.decode("utf-8", "replace")) if message else ""
-        if status >= 1 or not self.last_message:
+        # pythonfmu follows an FMU's own error message with a generic "Fatal py exception encountered" line:
+        # keep the FMU's reason for the error the user sees.
+        generic = text.startswith(_PYTHONFMU_GENERIC) and self._last_status >= 3
+        if (status >= 1 or not self.last_message) and not generic:
             self.last_message = text
+            self._last_status = status
         if 0 <= status < len(_LEVEL):
             LOG.log(_LEVEL[status], "[%s] %s", self.name, text)
 
@@ -282,7 +290,7 @@ class FmuInstance:
             raise SimulationError(self.name, call, time, self.last_message, status=label)
 
     def instantiate(self) -> None:
-        self.last_message = ""
+        self.last_message, self._last_status = "", 0
         try:
             self.fmu.instantiate(loggingOn=True, callbacks=self._callbacks)
         except Exception:
@@ -294,7 +302,7 @@ class FmuInstance:
         self.failed = False
 
     def reset(self) -> None:
-        self.last_message = ""
+        self.last_message, self._last_status = "", 0
         self.check("fmi2Reset", self.raw["fmi2Reset"](self.fmu.component), None)
         self.terminated = False
 

@@ -56,7 +56,7 @@ def parse_xml(data: bytes, where: str) -> etree._Element:
         root = etree.fromstring(data, _parser())
     except etree.XMLSyntaxError as exc:
         line, col = exc.position if exc.position else (exc.lineno, 0)
-        msg = re.sub(r",? line \d+, column \d+$", "", str(exc.msg or "not well-formed"))
+        msg = re.sub(r",? line \d+, column \d+$", "", str(exc.msg or "not well-formed").strip())
         raise SspError(f"{where}: broken XML at line {line}, column {col}: {msg}") from None
     if root is None:
         raise SspError(f"{where}: empty XML document")

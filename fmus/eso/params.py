@@ -81,6 +81,10 @@ def check_params(p: EsoParams) -> list[str]:
     for name in ("alpha2", "alpha3"):
         if not 0.0 < getattr(p, name) <= 1.0:
             problems.append(f"{name} = {getattr(p, name)} must satisfy 0 < {name} <= 1 (fal, eq. 17)")
+    if not problems and p.alpha3 > p.alpha2:
+        # Han's ordering: the integral channel must be the more nonlinear one; alpha3 > alpha2 was seen to diverge
+        # (tests/unit/test_core_properties.py) although the linear zone is stable
+        problems.append(f"alpha3 = {p.alpha3} must be <= alpha2 = {p.alpha2} (Han's ordering of the fal exponents)")
     if not problems:
         l1, l2, l3 = linear_gains(p)
         if not l1 * l2 > l3:

@@ -246,12 +246,11 @@ def test_the_moment_is_continuous_in_the_attitude_and_its_rates(p, X, X_dot, ome
 
 
 @st.composite
-def eso_params(draw, han_order: bool = False) -> EsoParams:
-    """Gains ``check_params`` accepts; ``han_order``: also Han's 1 >= alpha2 >= alpha3 (see the test below)."""
+def eso_params(draw) -> EsoParams:
+    """Gains ``check_params`` accepts (which includes Han's ordering 1 >= alpha2 >= alpha3, see the test below)."""
     omega0 = draw(st.floats(1.0, 200.0))
     alpha2, alpha3 = draw(st.floats(0.05, 1.0)), draw(st.floats(0.05, 1.0))
-    if han_order:
-        alpha2, alpha3 = max(alpha2, alpha3), min(alpha2, alpha3)
+    alpha2, alpha3 = max(alpha2, alpha3), min(alpha2, alpha3)
     delta2, delta3 = draw(st.floats(1e-4, 0.5)), draw(st.floats(1e-4, 0.5))
     b1, b2, b3 = bandwidth_gains(omega0, alpha2, alpha3, delta2, delta3)
     # perturb the gains around the bandwidth tuning, staying Hurwitz in the linear zone (check_params)
@@ -283,11 +282,11 @@ def test_an_observer_step_is_finite(p, z, y, a, h):
 
 
 @props(60)
-@given(p=eso_params(han_order=True), y=st.floats(-1.0, 1.0), a=st.floats(-10.0, 10.0))
+@given(p=eso_params(), y=st.floats(-1.0, 1.0), a=st.floats(-10.0, 10.0))
 def test_the_observer_stays_bounded_over_many_steps(p, y, a):
     """Constant y and a (i.e. D = -a), from z = 0: 1 s of 1 ms steps stays in a wide box.
 
-    Only with Han's ordering alpha2 >= alpha3: ``check_params`` also accepts alpha3 > alpha2, and then a 1 rad
+    Needs Han's ordering alpha2 >= alpha3, which ``check_params`` therefore requires: with alpha3 > alpha2 a 1 rad
     initial error can diverge. Found by this test: beta = (93, 857.12, 238328), alpha2 = 0.25, alpha3 = 1,
     delta2 = 0.03125, delta3 = 0.5 grows without bound (z1 ~ 1e3 after 1 s, 1e17 after 4.5 s): outside the
     linear zone fal weakens the z2 correction but not the z3 one, so the linear zone's Hurwitz condition

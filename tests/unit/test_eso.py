@@ -183,3 +183,11 @@ def test_bad_parameter_is_named(changes, needle):
 def test_bandwidth_gains_are_the_documented_formula():
     b1, b2, b3 = bandwidth_gains(40.0, 0.5, 0.25, 0.01, 0.01)
     assert (b1, b2, b3) == pytest.approx((120.0, 3 * 1600 * 0.1, 64000 * 0.01**0.75), rel=1e-15)
+
+
+def test_check_params_refuses_alpha3_above_alpha2():
+    """Regression: alpha2 = 0.25, alpha3 = 1 passed the linear-zone check but diverged (test_core_properties)."""
+    from fmus.eso.params import EsoParams, check_params
+
+    problems = check_params(EsoParams(alpha2=0.25, alpha3=1.0))
+    assert any("alpha3 = 1.0 must be <= alpha2 = 0.25" in p for p in problems), problems
