@@ -24,7 +24,7 @@ from collections.abc import Mapping, Sequence
 from pathlib import Path
 
 from .archive import ArchiveLimits
-from .errors import CosimError, InterruptedRun, SimulationError, SspError, ValidationError
+from .errors import CosimError, InterruptedRun, SimulationError, SspError, StepTimeoutError, ValidationError
 from .loader import load_ssp
 from .master import RunInfo, RunOptions, Simulation
 from .results import read_results
@@ -41,6 +41,7 @@ __all__ = [
     "SimulationError",
     "Simulation",
     "SspError",
+    "StepTimeoutError",
     "System",
     "ValidationError",
     "load_ssp",
