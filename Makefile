@@ -4,7 +4,7 @@ VENV   := .venv
 PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed-stamp
 
-.PHONY: run test build lint clean fuzz bench
+.PHONY: run test build lint clean fuzz bench docs figure
 
 $(STAMP): pyproject.toml
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
@@ -16,10 +16,22 @@ build: $(STAMP)
 	$(PY) -m fmus.build --dest build/fmus --ssp models.ssp
 
 run: build
-	$(PY) -m orchestrator run models.ssp --scenario uncertain_plus --output results/run.csv --plot
+	$(PY) -m orchestrator scenario models.ssp --output-dir results
 
 test: $(STAMP)
 	$(PY) -m pytest -q -p no:cacheprovider tests
+
+# docs/reference/*.md from the FMUs' modelDescriptions (tests/docs/test_reference_fresh.py fails when stale)
+docs: build
+	$(PY) -m orchestrator doc models.ssp --output-dir docs/reference
+
+# the README's figure: the attitude plot that `make run` writes
+figure: run
+	mkdir -p docs/figures
+	cp results/default_attitude.png docs/figures/run_attitude.png
+
+fuzz: $(STAMP)
+	COSIM_FUZZ_EXAMPLES=$${COSIM_FUZZ_EXAMPLES:-5000} $(PY) -m pytest -q -p no:cacheprovider tests/integration/test_reliability_fuzz.py tests/unit/test_core_properties.py
 
 lint: $(STAMP)
 	$(PY) -m ruff check fmus orchestrator tests benchmarks

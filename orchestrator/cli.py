@@ -21,7 +21,7 @@ LOG = logging.getLogger("orchestrator")
 
 RUN_EXAMPLE = """example:
   cosim run models.ssp --stop-time 20 --step 0.005 --scenario uncertain_plus \\
-      --param controller.k1=2.5 --output results/run.csv --variables 'plant.*' --plot
+      --param controller.law=0 --output results/run.csv --variables 'plant.*' --plot
 """
 CHECK_EXAMPLE = "example:\n  cosim check models.ssp\n"
 INFO_EXAMPLE = "example:\n  cosim info models.ssp\n"
@@ -86,6 +86,7 @@ def _run_options(args, output: Path, progress):
         keep_array=False,
         progress=progress,
         handle_signals=True,
+        step_timeout=args.step_timeout,
     )
 
 
@@ -313,6 +314,12 @@ def _add_run_arguments(run: argparse.ArgumentParser) -> None:
         help="glob patterns of component.variable to record (default: every output)",
     )
     run.add_argument("--plot", action="store_true", help="also write PNG plots next to the CSV")
+    run.add_argument(
+        "--step-timeout",
+        type=_number,
+        metavar="S",
+        help="stop when one FMU's step takes more than S s of wall time (a hung FMU); default: no limit",
+    )
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -374,6 +381,12 @@ def build_parser() -> argparse.ArgumentParser:
     plot.add_argument("results", type=Path, help="CSV written by 'cosim run'")
     plot.add_argument("--variables", nargs="+", action="append", default=[], metavar="PATTERN")
     plot.add_argument("--output", "-o", type=Path, metavar="PNG", help="default: <results>.png")
+    from .simulate import register_simulate  # cosim simulate: one FMU on its own
+
+    register_simulate(sub, common)
+    from .doc import register_doc  # cosim doc: Markdown reference pages from modelDescriptions
+
+    register_doc(sub, common)
     _register_extensions(sub, common)
     return parser
 
