@@ -34,7 +34,7 @@ fuzz: $(STAMP)
 	COSIM_FUZZ_EXAMPLES=$${COSIM_FUZZ_EXAMPLES:-5000} $(PY) -m pytest -q -p no:cacheprovider tests/integration/test_reliability_fuzz.py tests/unit/test_core_properties.py
 
 lint: $(STAMP)
-	$(PY) -m ruff check fmus orchestrator tests benchmarks
+	$(PY) -m ruff check fmus orchestrator studies tests benchmarks
 
 clean:
 	rm -rf build results .pytest_cache
