@@ -222,9 +222,10 @@ def test_a_parameter_the_fmu_itself_rejects_names_the_problem(tmp_path, build_fm
     reason = "[controller] controller: invalid parameters: beta = -1.0 must be >= 0 (eq. 12)"
     error = [line for line in lines if line.startswith("error:")]
     assert reason in lines and lines.index(reason) < lines.index(error[0]), lines
+    # the FMU's own reason, not pythonfmu's generic "Fatal py exception encountered" line that follows it
     assert error == [
-        "error: controller: fmi2ExitInitializationMode returned fatal at t=0 s: Fatal py exception encountered: "
-        f"[exitInitializationMode] PyObject_CallMethod unknown error (results up to the failure in {csv})"
+        "error: controller: fmi2ExitInitializationMode returned fatal at t=0 s: controller: invalid parameters: "
+        f"beta = -1.0 must be >= 0 (eq. 12) (results up to the failure in {csv})"
     ]
     assert list(private_tmp.iterdir()) == []
 
