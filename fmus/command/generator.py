@@ -26,7 +26,6 @@ def advance_states(states: list[State], channels: tuple[ChannelParams, ...], t: 
 
 def references(states: list[State], channels: tuple[ChannelParams, ...], t: float) -> tuple[Reference, ...]:
     """(r, r_dot, r_ddot) per channel at t [rad, rad/s, rad/s^2]."""
-    return tuple(
-        filtered_reference(x, c, t) if c.wn > 0.0 else raw_reference(c, t)
-        for x, c in zip(states, channels, strict=True)
-    )
+    # a list built in place, not a generator: this runs every step
+    pairs = zip(states, channels, strict=True)
+    return tuple([filtered_reference(x, c, t) if c.wn > 0.0 else raw_reference(c, t) for x, c in pairs])

@@ -8,6 +8,7 @@ from __future__ import annotations
 import dataclasses
 
 from ifntsm_command.fmi_support import (
+    FastRealAccess,
     Var,
     guard_hook,
     log_error,
@@ -34,7 +35,7 @@ OUTPUTS: list[Var] = [
 _STATE_KEY = "command_prefilter"
 
 
-class AttitudeCommand(Fmi2Slave):
+class AttitudeCommand(FastRealAccess, Fmi2Slave):
     """Attitude reference generator (roll, pitch, yaw) with exact first and second derivatives, no inputs.
 
     Per channel a step, pulse, doublet or sine on a base value, optionally through an exact second-order

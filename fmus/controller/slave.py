@@ -9,6 +9,7 @@ from __future__ import annotations
 import dataclasses
 
 from ifntsm_controller.fmi_support import (
+    FastRealAccess,
     Var,
     check_finite,
     guard_hook,
@@ -92,7 +93,7 @@ OUTPUTS: list[Var] = (
 _OUT = tuple(v.name for v in OUTPUTS)
 
 
-class IfntsmController(Fmi2Slave):
+class IfntsmController(FastRealAccess, Fmi2Slave):
     """IFNTSM / FNTSM / NTSM sliding-mode attitude controller (laws 15 and 20) with sample-and-hold outputs.
 
     Every ``do_step(t, h)`` evaluates the law from the inputs present at t and writes the outputs at once, so
@@ -113,7 +114,22 @@ class IfntsmController(Fmi2Slave):
         self._constants = None
 
     @guard_hook
+    def enter_initialization_mode(self):
+        # FMI 2.0 (2.2.8): outputs are initial unknowns, computed in initialization mode. While the master
+        # settles the connections, every read of outputs first evaluates the law on the inputs set so far.
+        params = params_from_slave(self, ControllerParams)
+        if not check_params(params):
+            self._constants = law_constants(params)
+            self.get_real = self._get_real_initializing
+
+    @guard_hook
+    def _get_real_initializing(self, vrs):
+        self._evaluate()  # a problem here (theta at 90 deg) is reported by exitInitializationMode
+        return type(self).get_real(self, vrs)
+
+    @guard_hook
     def exit_initialization_mode(self):
+        self.__dict__.pop("get_real", None)  # back to the class's (fast) get_real for the run
         params = params_from_slave(self, ControllerParams)
         problems = check_params(params)
         if problems:

@@ -75,18 +75,44 @@ def substeps(h: float, max_substep: float) -> int:
 def step_channel(z: Vec3, y: float, a: float, h: float, g: EsoGains) -> Vec3:
     """Advance one channel's (z1, z2, z3) over h [s], y and a held, in RK4 sub-steps <= g.max_substep."""
     n = substeps(h, g.max_substep)
-    dt = h / n
+    return _rk4_channel(z, y, a, n, h / n, g)
+
+
+def _rk4_channel(z: Vec3, y: float, a: float, n: int, dt: float, g: EsoGains) -> Vec3:
+    """``n`` RK4 sub-steps of ``dt`` [s] with :func:`eso_derivatives` inlined (same operations, same order)."""
+    b1, b2, b3, al2, al3, d2, d3, lin2, lin3 = (
+        g.beta1, g.beta2, g.beta3, g.alpha2, g.alpha3, g.delta2, g.delta3, g.lin2, g.lin3,
+    )  # fmt: skip
     half = 0.5 * dt
+    w = dt / 6.0
     z1, z2, z3 = z
     for _ in range(n):
-        k1 = eso_derivatives(z1, z2, z3, y, a, g)
-        k2 = eso_derivatives(z1 + half * k1[0], z2 + half * k1[1], z3 + half * k1[2], y, a, g)
-        k3 = eso_derivatives(z1 + half * k2[0], z2 + half * k2[1], z3 + half * k2[2], y, a, g)
-        k4 = eso_derivatives(z1 + dt * k3[0], z2 + dt * k3[1], z3 + dt * k3[2], y, a, g)
-        w = dt / 6.0
-        z1 += w * (k1[0] + 2.0 * (k2[0] + k3[0]) + k4[0])
-        z2 += w * (k1[1] + 2.0 * (k2[1] + k3[1]) + k4[1])
-        z3 += w * (k1[2] + 2.0 * (k2[2] + k3[2]) + k4[2])
+        e = z1 - y
+        ae = abs(e)
+        f2 = e * lin2 if ae <= d2 else copysign(ae**al2, e)
+        f3 = e * lin3 if ae <= d3 else copysign(ae**al3, e)
+        p1, p2, p3 = z2 - b1 * e, z3 - b2 * f2 + a, -b3 * f3
+        s1, s2, s3 = z1 + half * p1, z2 + half * p2, z3 + half * p3
+        e = s1 - y
+        ae = abs(e)
+        f2 = e * lin2 if ae <= d2 else copysign(ae**al2, e)
+        f3 = e * lin3 if ae <= d3 else copysign(ae**al3, e)
+        q1, q2, q3 = s2 - b1 * e, s3 - b2 * f2 + a, -b3 * f3
+        s1, s2, s3 = z1 + half * q1, z2 + half * q2, z3 + half * q3
+        e = s1 - y
+        ae = abs(e)
+        f2 = e * lin2 if ae <= d2 else copysign(ae**al2, e)
+        f3 = e * lin3 if ae <= d3 else copysign(ae**al3, e)
+        r1, r2, r3 = s2 - b1 * e, s3 - b2 * f2 + a, -b3 * f3
+        s1, s2, s3 = z1 + dt * r1, z2 + dt * r2, z3 + dt * r3
+        e = s1 - y
+        ae = abs(e)
+        f2 = e * lin2 if ae <= d2 else copysign(ae**al2, e)
+        f3 = e * lin3 if ae <= d3 else copysign(ae**al3, e)
+        t1, t2, t3 = s2 - b1 * e, s3 - b2 * f2 + a, -b3 * f3
+        z1 += w * (p1 + 2.0 * (q1 + r1) + t1)
+        z2 += w * (p2 + 2.0 * (q2 + r2) + t2)
+        z3 += w * (p3 + 2.0 * (q3 + r3) + t3)
     return z1, z2, z3
 
 
@@ -97,4 +123,7 @@ def initial_state(y: Vec3) -> list[Vec3]:
 
 def step_observer(z: list[Vec3], y: Vec3, a: Vec3, h: float, g: EsoGains) -> list[Vec3]:
     """Advance the three channels (roll, pitch, yaw) over one communication step h [s]; new state."""
-    return [step_channel(z[i], y[i], a[i], h, g) for i in range(3)]
+    n = substeps(h, g.max_substep)
+    dt = h / n
+    return [_rk4_channel(z[0], y[0], a[0], n, dt, g), _rk4_channel(z[1], y[1], a[1], n, dt, g),
+            _rk4_channel(z[2], y[2], a[2], n, dt, g)]  # fmt: skip

@@ -8,6 +8,7 @@ from __future__ import annotations
 import dataclasses
 
 from ifntsm_eso.fmi_support import (
+    FastRealAccess,
     Var,
     check_finite,
     guard_hook,
@@ -45,7 +46,7 @@ _IN = tuple(v.name for v in INPUTS)
 _STATE_KEY = "eso_z"
 
 
-class NonlinearEso(Fmi2Slave):
+class NonlinearEso(FastRealAccess, Fmi2Slave):
     """Han's third-order nonlinear extended state observer per attitude channel (eqs. 16-17), RK4 sub-steps.
 
     The outputs are observer states (no direct feedthrough): after ``do_step(t, h)`` they hold z(t + h),
@@ -66,7 +67,20 @@ class NonlinearEso(Fmi2Slave):
         self._z = initial_state((0.0, 0.0, 0.0))
 
     @guard_hook
+    def enter_initialization_mode(self):
+        # FMI 2.0 (2.2.8): outputs are initial unknowns: while the master settles the connections, the estimates
+        # read in initialization mode are the initial state z1 = measured angle, z2 = z3 = 0.
+        self.get_real = self._get_real_initializing
+
+    @guard_hook
+    def _get_real_initializing(self, vrs):
+        self._z = initial_state((self.phi, self.theta, self.psi))
+        self._write_outputs()
+        return type(self).get_real(self, vrs)
+
+    @guard_hook
     def exit_initialization_mode(self):
+        self.__dict__.pop("get_real", None)  # back to the class's (fast) get_real for the run
         params = params_from_slave(self, EsoParams)
         problems = check_params(params)
         if problems:

@@ -20,10 +20,13 @@ the side-switching transient) is not modelled by the allocator.
 
 from __future__ import annotations
 
+from math import asin as _asin
+from math import atan2 as _atan2
+from math import sqrt as _sqrt
 from typing import NamedTuple
 
-from .aero import AeroConstants, bare_moment_coefficients, effectiveness_matrix
-from .dynamics import air_data
+from .aero import AeroConstants, effectiveness_matrix
+from .atmosphere import density
 
 N_VIRTUAL = 5
 _RCOND = 1e-6  # relative singular-value cut for the subset pseudo-inverses (rank-deficient subsets)
@@ -93,8 +96,9 @@ def surfaces_from_virtual(v) -> tuple[float, ...]:
 
 def allocation_bounds(d_now, tab: AllocatorTables, h: float) -> tuple[list[float], list[float]]:
     """Lower and upper bounds (5 each, rad) of the virtual controls: limits, and rate band if rate-aware."""
-    lo = [-lim for lim in tab.delta_max]
-    hi = list(tab.delta_max)
+    lim = tab.delta_max
+    lo = [-lim[0], -lim[1], -lim[2], -lim[3], -lim[4]]
+    hi = list(lim)
     if tab.rate_aware:
         t = tab.tau if tab.tau > h else h
         for i, cur in enumerate(virtual_from_surfaces(d_now)):
@@ -128,14 +132,19 @@ def allocate_moments(moment_cmd, x, d_now, tab: AllocatorTables, h: float) -> tu
     """
     if not tab.aero_on:
         return surfaces_from_virtual(tab.v_trim)
-    a = tab.aero
-    V, alpha, beta, Q = air_data(x)
+    # dynamics.air_data and aero.bare_moment_coefficients inlined (hot path), same operations in the same order
+    (S, b, c_A, _, _, _, _, _, _, _, _, Cl_beta, Cl_p, Cl_r, Cm_0, Cm_alpha, Cm_q, Cn_beta, Cn_p, Cn_r,
+     _, _, _, _, _, _, _, _, _, _, _, ks) = tab.aero  # fmt: skip
+    u, v, w = x[0], x[1], x[2]
+    V2 = u * u + v * v + w * w
+    V = _sqrt(V2)
+    alpha, beta, Q = _atan2(w, u), _asin(v / V), 0.5 * density(x[11]) * V2
     half = 0.5 / V
-    bare = bare_moment_coefficients(alpha, beta, x[3] * a.b * half, x[4] * a.c_A * half, x[5] * a.b * half, a)
-    QS = Q * a.S
-    m1 = moment_cmd[0] - QS * a.b * bare[0]
-    m2 = moment_cmd[1] - QS * a.c_A * bare[1]
-    m3 = moment_cmd[2] - QS * a.b * bare[2]
+    p_hat, q_hat, r_hat = x[3] * b * half, x[4] * c_A * half, x[5] * b * half
+    QS = Q * S
+    m1 = moment_cmd[0] - QS * b * (ks * (Cl_beta * beta + Cl_p * p_hat + Cl_r * r_hat))
+    m2 = moment_cmd[1] - QS * c_A * (ks * (Cm_0 + Cm_alpha * alpha + Cm_q * q_hat))
+    m3 = moment_cmd[2] - QS * b * (ks * (Cn_beta * beta + Cn_p * p_hat + Cn_r * r_hat))
     (j11, j12, j13), (j21, j22, j23), (j31, j32, j33) = tab.inertia_inv
     t1, t2, t3 = tab.A_v_trim
     # e = a_needed / Q - A v_trim: what the changes from trim must deliver (per Pa)
@@ -147,11 +156,33 @@ def allocate_moments(moment_cmd, x, d_now, tab: AllocatorTables, h: float) -> tu
 
 
 def _redistribute(e1, e2, e3, lo, hi, tab: AllocatorTables) -> list[float]:
-    """Redistributed weighted pseudo-inverse: fix violators at their bound, re-solve with the rest."""
+    """Redistributed weighted pseudo-inverse: fix violators at their bound, re-solve with the rest.
+
+    The first pass (all five controls free) is unrolled: when it violates no bound, which is most steps, its
+    result is the answer (the same operations as :func:`_redistribute_passes`, which handles the rest).
+    """
+    (r0, r1, r2, r3, r4), (t0, t1, t2, t3, t4) = tab.pinv[_ALL_FREE], tab.v_trim
+    v0 = t0 + r0[0] * e1 + r0[1] * e2 + r0[2] * e3
+    v1 = t1 + r1[0] * e1 + r1[1] * e2 + r1[2] * e3
+    v2 = t2 + r2[0] * e1 + r2[1] * e2 + r2[2] * e3
+    v3 = t3 + r3[0] * e1 + r3[1] * e2 + r3[2] * e3
+    v4 = t4 + r4[0] * e1 + r4[1] * e2 + r4[2] * e3
+    lo0, lo1, lo2, lo3, lo4 = lo
+    hi0, hi1, hi2, hi3, hi4 = hi
+    if lo0 <= v0 <= hi0 and lo1 <= v1 <= hi1 and lo2 <= v2 <= hi2 and lo3 <= v3 <= hi3 and lo4 <= v4 <= hi4:
+        return [v0, v1, v2, v3, v4]
+    return _redistribute_passes(e1, e2, e3, lo, hi, tab)
+
+
+_ALL_FREE = 2**N_VIRTUAL - 1  # bitmask of the free virtual controls: all five
+
+
+def _redistribute_passes(e1, e2, e3, lo, hi, tab: AllocatorTables) -> list[float]:
+    """The general redistribution, from the first pass on (at most 5 passes)."""
     A1, A2, A3 = tab.A
     vt = tab.v_trim
     v = list(vt)
-    mask = 2**N_VIRTUAL - 1
+    mask = _ALL_FREE
     for _ in range(N_VIRTUAL):
         P = tab.pinv[mask]
         violated = False

@@ -124,7 +124,7 @@ def forces_moments(x, d, k: DynamicsConstants) -> tuple[float, float, float, flo
     return Fx, Fy, Fz, L, M, N
 
 
-def derivatives(t: float, x, d, k: DynamicsConstants) -> list[float]:
+def derivatives(t: float, x, d, k: DynamicsConstants) -> tuple[float, ...]:
     """State derivative of eq. (1) (translation and rotation coupled through D) and eq. (6) (Euler angles).
 
     Parameters
@@ -140,19 +140,48 @@ def derivatives(t: float, x, d, k: DynamicsConstants) -> list[float]:
 
     Returns
     -------
-    list of 12 floats
-        dx/dt (a list rather than an ndarray: this is the per-step hot path).
+    tuple of 12 floats
+        dx/dt (a tuple rather than an ndarray: this is the per-step hot path).
 
     Notes
     -----
-    The per-step hot path: ``forces_moments`` and ``aero.aero_coefficients`` are inlined here (saves ~20% per
-    evaluation); tests compare this function with eq. (1) evaluated from ``forces_moments`` to keep them equal.
+    The per-step hot path (4 evaluations per RK4 substep): ``forces_moments`` and ``aero.aero_coefficients``
+    are inlined and the 6x6 product unrolled, with the same floating-point operations in the same order (the
+    golden trajectory test pins that); tests compare this function with eq. (1) evaluated from
+    ``forces_moments`` to keep them equal.
     """
     u, v, w, p, q, r, phi, theta, psi, _, _, h = x
     m, g, thrust, (dx, dy, dz), inertia, _, mass_matrix_inv, a, aero_on = k
     sphi, cphi, sth, cth = _sin(phi), _cos(phi), _sin(theta), _cos(theta)
-    Fx, Fy, Fz, L, M, N = _aero_forces_moments(u, v, w, p, q, r, h, d, a) if aero_on else _ZERO6
-    Fx += thrust
+    if aero_on:
+        (S, b, c_A, C_L0, C_Lalpha, C_Lq, C_D0, K_D, CY_beta, CY_p, CY_r, Cl_beta, Cl_p, Cl_r, Cm_0, Cm_alpha,
+         Cm_q, Cn_beta, Cn_p, Cn_r, CL_ie, CL_oe, Cm_ie, Cm_oe, Cl_ie, Cl_oe, Cn_ie, Cn_oe, Cl_dr, Cn_dr, CD_dr,
+         ks) = a  # fmt: skip
+        vxz2 = u * u + w * w
+        V2 = vxz2 + v * v
+        V = _sqrt(V2)
+        vxz = _sqrt(vxz2)
+        alpha, beta = _atan2(w, u), _asin(v / V)
+        half = 0.5 / V
+        ph, qh, rh = p * b * half, q * c_A * half, r * b * half
+        ie_l, ie_r, oe_l, oe_r, dr_l, dr_r = d
+        sym_ie, sym_oe, dif_ie, dif_oe = ie_l + ie_r, oe_l + oe_r, ie_l - ie_r, oe_l - oe_r
+        open_l, open_r = abs(dr_l), abs(dr_r)
+        dr = open_l - open_r
+        CL = C_L0 + C_Lalpha * alpha + C_Lq * qh + CL_ie * sym_ie + CL_oe * sym_oe
+        CD = C_D0 + K_D * CL * CL + CD_dr * (open_l + open_r)
+        CY = CY_beta * beta + CY_p * ph + CY_r * rh
+        QS = 0.5 * density(h) * V2 * S
+        ca, sa, cb, sb = u / vxz, w / vxz, vxz / V, v / V
+        QSb, QSc = QS * b * ks, QS * c_A * ks
+        Fx = QS * (CL * sa - CD * ca * cb) + thrust
+        Fy = QS * (CY - CD * sb)
+        Fz = QS * (-CL * ca - CD * sa * cb)
+        L = QSb * (Cl_beta * beta + Cl_p * ph + Cl_r * rh + Cl_ie * dif_ie + Cl_oe * dif_oe + Cl_dr * dr)
+        M = QSc * (Cm_0 + Cm_alpha * alpha + Cm_q * qh + Cm_ie * sym_ie + Cm_oe * sym_oe)
+        N = QSb * (Cn_beta * beta + Cn_p * ph + Cn_r * rh + Cn_ie * dif_ie + Cn_oe * dif_oe + Cn_dr * dr)
+    else:
+        Fx, Fy, Fz, L, M, N = 0.0 + thrust, 0.0, 0.0, 0.0, 0.0, 0.0  # 0.0 + thrust: as before the inlining
     if g:  # gravity at the true CG: force m g_b and moment r x m g_b about O
         mg = m * g
         gx, gy, gz = -mg * sth, mg * sphi * cth, mg * cphi * cth
@@ -176,51 +205,23 @@ def derivatives(t: float, x, d, k: DynamicsConstants) -> list[float]:
     f3 = L - (q * Hz - r * Hy) - (v * Pz - w * Py)
     f4 = M - (r * Hx - p * Hz) - (w * Px - u * Pz)
     f5 = N - (p * Hy - q * Hx) - (u * Py - v * Px)
-    acc = [c0 * f0 + c1 * f1 + c2 * f2 + c3 * f3 + c4 * f4 + c5 * f5
-           for c0, c1, c2, c3, c4, c5 in mass_matrix_inv]  # fmt: skip
+    c0, c1, c2, c3, c4, c5 = mass_matrix_inv
     spsi, cpsi = _sin(psi), _cos(psi)
     qs_rc = q * sphi + r * cphi
-    acc.append(p + qs_rc * sth / cth)  # eq. (6) inverted: X_dot = P_X^-1 omega
-    acc.append(q * cphi - r * sphi)
-    acc.append(qs_rc / cth)
-    # position of O: body -> north-east-down rotation
-    acc.append(u * cth * cpsi + v * (sphi * sth * cpsi - cphi * spsi) + w * (cphi * sth * cpsi + sphi * spsi))
-    acc.append(u * cth * spsi + v * (sphi * sth * spsi + cphi * cpsi) + w * (cphi * sth * spsi - sphi * cpsi))
-    acc.append(u * sth - v * sphi * cth - w * cphi * cth)
-    return acc
-
-
-_ZERO6 = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
-
-
-def _aero_forces_moments(u, v, w, p, q, r, h, d, a: AeroConstants):
-    """Aerodynamic (Fx, Fy, Fz, L, M, N) [N, N.m]: ``aero.aero_coefficients`` inlined (hot path)."""
-    (S, b, c_A, C_L0, C_Lalpha, C_Lq, C_D0, K_D, CY_beta, CY_p, CY_r, Cl_beta, Cl_p, Cl_r, Cm_0, Cm_alpha, Cm_q,
-     Cn_beta, Cn_p, Cn_r, CL_ie, CL_oe, Cm_ie, Cm_oe, Cl_ie, Cl_oe, Cn_ie, Cn_oe, Cl_dr, Cn_dr, CD_dr, ks) = a
-    vxz2 = u * u + w * w
-    V2 = vxz2 + v * v
-    V = _sqrt(V2)
-    vxz = _sqrt(vxz2)
-    alpha, beta = _atan2(w, u), _asin(v / V)
-    half = 0.5 / V
-    ph, qh, rh = p * b * half, q * c_A * half, r * b * half
-    ie_l, ie_r, oe_l, oe_r, dr_l, dr_r = d
-    sym_ie, sym_oe, dif_ie, dif_oe = ie_l + ie_r, oe_l + oe_r, ie_l - ie_r, oe_l - oe_r
-    open_l, open_r = abs(dr_l), abs(dr_r)
-    dr = open_l - open_r
-    CL = C_L0 + C_Lalpha * alpha + C_Lq * qh + CL_ie * sym_ie + CL_oe * sym_oe
-    CD = C_D0 + K_D * CL * CL + CD_dr * (open_l + open_r)
-    CY = CY_beta * beta + CY_p * ph + CY_r * rh
-    QS = 0.5 * density(h) * V2 * S
-    ca, sa, cb, sb = u / vxz, w / vxz, vxz / V, v / V
-    QSb, QSc = QS * b * ks, QS * c_A * ks
+    # accelerations M^-1 f (eq. 1), Euler rates X_dot = P_X^-1 omega (eq. 6), position of O (body -> NED)
     return (
-        QS * (CL * sa - CD * ca * cb),
-        QS * (CY - CD * sb),
-        QS * (-CL * ca - CD * sa * cb),
-        QSb * (Cl_beta * beta + Cl_p * ph + Cl_r * rh + Cl_ie * dif_ie + Cl_oe * dif_oe + Cl_dr * dr),
-        QSc * (Cm_0 + Cm_alpha * alpha + Cm_q * qh + Cm_ie * sym_ie + Cm_oe * sym_oe),
-        QSb * (Cn_beta * beta + Cn_p * ph + Cn_r * rh + Cn_ie * dif_ie + Cn_oe * dif_oe + Cn_dr * dr),
+        c0[0] * f0 + c0[1] * f1 + c0[2] * f2 + c0[3] * f3 + c0[4] * f4 + c0[5] * f5,
+        c1[0] * f0 + c1[1] * f1 + c1[2] * f2 + c1[3] * f3 + c1[4] * f4 + c1[5] * f5,
+        c2[0] * f0 + c2[1] * f1 + c2[2] * f2 + c2[3] * f3 + c2[4] * f4 + c2[5] * f5,
+        c3[0] * f0 + c3[1] * f1 + c3[2] * f2 + c3[3] * f3 + c3[4] * f4 + c3[5] * f5,
+        c4[0] * f0 + c4[1] * f1 + c4[2] * f2 + c4[3] * f3 + c4[4] * f4 + c4[5] * f5,
+        c5[0] * f0 + c5[1] * f1 + c5[2] * f2 + c5[3] * f3 + c5[4] * f4 + c5[5] * f5,
+        p + qs_rc * sth / cth,
+        q * cphi - r * sphi,
+        qs_rc / cth,
+        u * cth * cpsi + v * (sphi * sth * cpsi - cphi * spsi) + w * (cphi * sth * cpsi + sphi * spsi),
+        u * cth * spsi + v * (sphi * sth * spsi + cphi * cpsi) + w * (cphi * sth * spsi - sphi * cpsi),
+        u * sth - v * sphi * cth - w * cphi * cth,
     )
 
 

@@ -14,18 +14,21 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from math import asin as _asin
+from math import atan2 as _atan2
+from math import cos as _cos
+from math import sin as _sin
+from math import sqrt as _sqrt
 from typing import NamedTuple
 
 from .actuators import ActuatorConstants, lag_factor, make_actuator_constants, step_actuators
-from .aero import SURFACES, bare_moment_coefficients, surface_moment_coefficients
+from .aero import SURFACES
 from .allocation import AllocatorTables, allocate_moments, make_allocator
+from .atmosphere import density
 from .dynamics import (
     STATE_NAMES,
     DynamicsConstants,
-    air_data,
     derivatives,
-    euler_accelerations,
-    lumped_disturbance,
     make_dynamics_constants,
 )
 from .params import AircraftParams, check_params
@@ -98,35 +101,70 @@ def constants_at(model: PlantModel, t: float) -> DynamicsConstants:
     return model.uncertain if t >= t_u - 1e-9 * max(1.0, abs(t_u)) else model.nominal
 
 
-def rk4_step(t: float, x, h: float, d0, d_mid, d1, k: DynamicsConstants) -> list[float]:
-    """One classic RK4 step of ``dynamics.derivatives`` with deflections d0, d_mid, d1 at t, t+h/2, t+h."""
+def rk4_step(t: float, x, h: float, d0, d_mid, d1, k: DynamicsConstants, k1=None) -> tuple[float, ...]:
+    """One classic RK4 step of ``dynamics.derivatives`` with deflections d0, d_mid, d1 at t, t+h/2, t+h.
+
+    ``k1``: ``derivatives(t, x, d0, k)`` if the caller already has it (see :class:`Rates`). Returns the new
+    state (12 floats): x + h/6 (k1 + 2 (k2 + k3) + k4).
+    """
     hh = 0.5 * h
-    k1 = derivatives(t, x, d0, k)
-    # zip without strict=True: lengths are fixed by construction and this is the hot path (B905)
-    k2 = derivatives(t + hh, [a + hh * b for a, b in zip(x, k1)], d_mid, k)  # noqa: B905
-    k3 = derivatives(t + hh, [a + hh * b for a, b in zip(x, k2)], d_mid, k)  # noqa: B905
-    k4 = derivatives(t + h, [a + h * b for a, b in zip(x, k3)], d1, k)  # noqa: B905
-    h6 = h / 6.0
-    return [a + h6 * (b1 + 2.0 * (b2 + b3) + b4) for a, b1, b2, b3, b4 in zip(x, k1, k2, k3, k4)]  # noqa: B905
+    if k1 is None:
+        k1 = derivatives(t, x, d0, k)
+    k2 = derivatives(t + hh, _axpy(x, hh, k1), d_mid, k)
+    k3 = derivatives(t + hh, _axpy(x, hh, k2), d_mid, k)
+    k4 = derivatives(t + h, _axpy(x, h, k3), d1, k)
+    return _rk4_sum(x, h / 6.0, k1, k2, k3, k4)
 
 
-def step(model: PlantModel, state: PlantState, t: float, h: float, command, factor: float | None = None):
+# The two helpers below are unrolled over the 12 states: half the cost of a comprehension over zip (hot path).
+
+
+def _axpy(x, c: float, k) -> tuple[float, ...]:
+    """x + c k for 12-vectors (an RK4 stage state)."""
+    x0, x1, x2, x3, x4, x5, x6, x7, x8, x9, x10, x11 = x
+    k0, k1, k2, k3, k4, k5, k6, k7, k8, k9, k10, k11 = k
+    return (x0 + c * k0, x1 + c * k1, x2 + c * k2, x3 + c * k3, x4 + c * k4, x5 + c * k5, x6 + c * k6,
+            x7 + c * k7, x8 + c * k8, x9 + c * k9, x10 + c * k10, x11 + c * k11)  # fmt: skip
+
+
+def _rk4_sum(x, h6: float, a, b, c, d) -> tuple[float, ...]:
+    """x + h6 (a + 2 (b + c) + d) for 12-vectors, each component in exactly that order of operations."""
+    x0, x1, x2, x3, x4, x5, x6, x7, x8, x9, x10, x11 = x
+    a0, a1, a2, a3, a4, a5, a6, a7, a8, a9, a10, a11 = a
+    b0, b1, b2, b3, b4, b5, b6, b7, b8, b9, b10, b11 = b
+    c0, c1, c2, c3, c4, c5, c6, c7, c8, c9, c10, c11 = c
+    d0, d1, d2, d3, d4, d5, d6, d7, d8, d9, d10, d11 = d
+    return (
+        x0 + h6 * (a0 + 2.0 * (b0 + c0) + d0), x1 + h6 * (a1 + 2.0 * (b1 + c1) + d1),
+        x2 + h6 * (a2 + 2.0 * (b2 + c2) + d2), x3 + h6 * (a3 + 2.0 * (b3 + c3) + d3),
+        x4 + h6 * (a4 + 2.0 * (b4 + c4) + d4), x5 + h6 * (a5 + 2.0 * (b5 + c5) + d5),
+        x6 + h6 * (a6 + 2.0 * (b6 + c6) + d6), x7 + h6 * (a7 + 2.0 * (b7 + c7) + d7),
+        x8 + h6 * (a8 + 2.0 * (b8 + c8) + d8), x9 + h6 * (a9 + 2.0 * (b9 + c9) + d9),
+        x10 + h6 * (a10 + 2.0 * (b10 + c10) + d10), x11 + h6 * (a11 + 2.0 * (b11 + c11) + d11),
+    )  # fmt: skip
+
+
+def step(
+    model: PlantModel, state: PlantState, t: float, h: float, command, factor: float | None = None, k1=None
+) -> PlantState:
     """Advance one substep [t, t+h] [s]; ``command``: (L, M, N) [N.m] with allocation, else 6 deflections.
 
-    ``factor`` is ``actuators.lag_factor(h, tau)`` if the caller has it. Returns the new ``PlantState``.
+    ``factor`` is ``actuators.lag_factor(h, tau)`` and ``k1`` the state derivative at t (``rk4_step``) if the
+    caller has them. Returns the new ``PlantState``.
     """
     act = model.actuators
     if factor is None:
         factor = lag_factor(h, act.tau)
+    d0 = state.delta
     if model.params.allocation:
-        d_cmd = allocate_moments(command, state.x, state.delta, model.allocator, h)
+        d_cmd = allocate_moments(command, state.x, d0, model.allocator, h)
     else:
         d_cmd = command
-    d0 = state.delta
     d1 = step_actuators(d0, d_cmd, h, act, factor)
-    d_mid = [0.5 * (a + b) for a, b in zip(d0, d1)]  # noqa: B905 (hot path, both 6 long)
-    x1 = rk4_step(t, state.x, h, d0, d_mid, d1, constants_at(model, t))
-    return PlantState(tuple(x1), d1)
+    a0, a1, a2, a3, a4, a5 = d0
+    b0, b1, b2, b3, b4, b5 = d1
+    d_mid = (0.5 * (a0 + b0), 0.5 * (a1 + b1), 0.5 * (a2 + b2), 0.5 * (a3 + b3), 0.5 * (a4 + b4), 0.5 * (a5 + b5))
+    return PlantState(rk4_step(t, state.x, h, d0, d_mid, d1, constants_at(model, t), k1), d1)
 
 
 def substeps(model: PlantModel, dt: float) -> tuple[int, float]:
@@ -135,8 +173,37 @@ def substeps(model: PlantModel, dt: float) -> tuple[int, float]:
     return n, dt / n
 
 
-def advance(model: PlantModel, state: PlantState, t: float, dt: float, command) -> PlantState:
+class Rates(NamedTuple):
+    """The state derivative of ``state`` under ``constants`` (``rates_at``), kept between steps.
+
+    ``outputs`` at t + h and the first RK4 stage of the next step evaluate the same derivative (same state,
+    same deflections, same constants): passing it to both saves one of the five evaluations per step.
+    """
+
+    state: PlantState
+    constants: DynamicsConstants
+    xd: tuple[float, ...]  # (12,) dynamics.derivatives
+
+
+def rates_at(model: PlantModel, state: PlantState, t: float) -> Rates:
+    """``dynamics.derivatives`` of ``state`` at time ``t`` [s] with the constants acting then."""
+    k = constants_at(model, t)
+    return Rates(state, k, derivatives(t, state.x, state.delta, k))
+
+
+def _known_rates(rates: Rates | None, state: PlantState, k: DynamicsConstants):
+    """``rates.xd`` if it is the derivative of exactly this state under these constants, else None."""
+    if rates is not None and rates.state is state and rates.constants is k:
+        return rates.xd
+    return None
+
+
+def advance(
+    model: PlantModel, state: PlantState, t: float, dt: float, command, rates: Rates | None = None
+) -> PlantState:
     """Advance one communication step [t, t+dt] with the command held; substep times are t + j h.
+
+    ``rates`` (optional, from :func:`rates_at`) is used when it belongs to ``state`` at t (else ignored).
 
     Raises
     ------
@@ -145,8 +212,10 @@ def advance(model: PlantModel, state: PlantState, t: float, dt: float, command) 
     """
     n, h = substeps(model, dt)
     factor = lag_factor(h, model.actuators.tau)
+    k1 = _known_rates(rates, state, constants_at(model, t))
     for j in range(n):
-        state = step(model, state, t + j * h, h, command, factor)
+        state = step(model, state, t + j * h, h, command, factor, k1)
+        k1 = None
         check_domain(state, t + (j + 1) * h)
     return state
 
@@ -174,34 +243,65 @@ def check_domain(state: PlantState, t: float) -> None:
         raise DomainError(f"plant: altitude h = {x[11]:.6g} m at t = {t:.6g} s is outside 0-32000 m (ISA)")
 
 
-def outputs(model: PlantModel, state: PlantState, t: float) -> tuple[float, ...]:
-    """All outputs at time ``t``, in the order of ``OUTPUT_NAMES`` (SI units).
+def outputs(model: PlantModel, state: PlantState, t: float, rates: Rates | None = None) -> tuple[float, ...]:
+    """All outputs at time ``t``, in the order of ``OUTPUT_NAMES`` (SI units); ``rates`` as in ``advance``.
 
     L_ctrl.. : surface moment of the *true* model [N.m]. L_ach.. : total moment of the *nominal* model at the
     measured deflections [N.m] (= the command while no surface lags or saturates). D_phi.. : true lumped
     disturbance D = X_ddot - B_nom U_ach, eq. (16) [rad/s^2].
+
+    Runs every step: ``dynamics.euler_accelerations``, ``dynamics.air_data``, the two ``aero`` moment functions
+    and ``dynamics.lumped_disturbance`` are inlined with the same operations in the same order
+    (``tests/integration/test_golden_trajectory.py`` checks that bit for bit).
     """
     x, d = state.x, state.delta
     k = constants_at(model, t)
-    xd = derivatives(t, x, d, k)
-    phi, theta = x[6], x[7]
-    X_ddot = euler_accelerations(phi, theta, xd[6], xd[7], xd[8], xd[3:6])
-    V, alpha, beta, Q = air_data(x)
-    if model.nominal.aero_on:
-        a = model.nominal.aero
+    xd = _known_rates(rates, state, k)
+    if xd is None:
+        xd = derivatives(t, x, d, k)
+    u, v, w, p, q, r, phi, theta, psi, _, _, h = x
+    phi_dot, theta_dot, psi_dot = xd[6], xd[7], xd[8]
+    sphi, cphi, sth, cth = _sin(phi), _cos(phi), _sin(theta), _cos(theta)
+    # X_ddot = P_X^-1 (omega_dot - P_X_dot X_dot), from differentiating eq. (6)
+    b1 = -cth * theta_dot * psi_dot
+    b2 = -sphi * phi_dot * theta_dot + (cth * cphi * phi_dot - sth * sphi * theta_dot) * psi_dot
+    b3 = -cphi * phi_dot * theta_dot - (cth * sphi * phi_dot + sth * cphi * theta_dot) * psi_dot
+    a1, a2, a3 = xd[3] - b1, xd[4] - b2, xd[5] - b3
+    s = a2 * sphi + a3 * cphi
+    X1, X2, X3 = a1 + s * sth / cth, a2 * cphi - a3 * sphi, s / cth
+    V2 = u * u + v * v + w * w
+    V = _sqrt(V2)
+    alpha, beta, Q = _atan2(w, u), _asin(v / V), 0.5 * density(h) * V2
+    nominal = model.nominal
+    if nominal.aero_on:
+        (S, b, c_A, _, _, _, _, _, _, _, _, Cl_beta, Cl_p, Cl_r, Cm_0, Cm_alpha, Cm_q, Cn_beta, Cn_p, Cn_r,
+         _, _, Cm_ie, Cm_oe, Cl_ie, Cl_oe, Cn_ie, Cn_oe, Cl_dr, Cn_dr, _, ks) = nominal.aero  # fmt: skip
         half = 0.5 / V
-        bare = bare_moment_coefficients(alpha, beta, x[3] * a.b * half, x[4] * a.c_A * half, x[5] * a.b * half, a)
-        surf = surface_moment_coefficients(d, a)
-        Sb, Sc = Q * a.S * a.b, Q * a.S * a.c_A
-        u_ach = (Sb * (bare[0] + surf[0]), Sc * (bare[1] + surf[1]), Sb * (bare[2] + surf[2]))
-        kc = k.aero.moment_scale / a.moment_scale  # the true model differs from the nominal only by 1 + k_C
-        ctrl = (kc * Sb * surf[0], kc * Sc * surf[1], kc * Sb * surf[2])
+        p_hat, q_hat, r_hat = p * b * half, q * c_A * half, r * b * half
+        ie_l, ie_r, oe_l, oe_r, dr_l, dr_r = d
+        dr = abs(dr_l) - abs(dr_r)
+        s1 = ks * (Cl_ie * (ie_l - ie_r) + Cl_oe * (oe_l - oe_r) + Cl_dr * dr)
+        s2 = ks * (Cm_ie * (ie_l + ie_r) + Cm_oe * (oe_l + oe_r))
+        s3 = ks * (Cn_ie * (ie_l - ie_r) + Cn_oe * (oe_l - oe_r) + Cn_dr * dr)
+        Sb, Sc = Q * S * b, Q * S * c_A
+        U1 = Sb * (ks * (Cl_beta * beta + Cl_p * p_hat + Cl_r * r_hat) + s1)
+        U2 = Sc * (ks * (Cm_0 + Cm_alpha * alpha + Cm_q * q_hat) + s2)
+        U3 = Sb * (ks * (Cn_beta * beta + Cn_p * p_hat + Cn_r * r_hat) + s3)
+        kc = k.aero.moment_scale / ks  # the true model differs from the nominal only by 1 + k_C
+        ctrl = (kc * Sb * s1, kc * Sc * s2, kc * Sb * s3)
     else:
-        u_ach = ctrl = (0.0, 0.0, 0.0)
-    D = lumped_disturbance(x, X_ddot, u_ach, model.nominal.inertia_inv)
+        U1 = U2 = U3 = 0.0
+        ctrl = (0.0, 0.0, 0.0)
+    # D = X_ddot - B U with B = (I_nom P_X)^-1, eq. (16)/(8)
+    (j11, j12, j13), (j21, j22, j23), (j31, j32, j33) = nominal.inertia_inv
+    w1 = j11 * U1 + j12 * U2 + j13 * U3
+    w2 = j21 * U1 + j22 * U2 + j23 * U3
+    w3 = j31 * U1 + j32 * U2 + j33 * U3
+    s = w2 * sphi + w3 * cphi
     return (
-        phi, theta, x[8], x[3], x[4], x[5], xd[6], xd[7], xd[8], x[0], x[1], x[2], V, alpha, beta, x[11],
-        *d, *ctrl, *u_ach, *D, model.nominal.thrust, model.trim.delta_e,
+        phi, theta, psi, p, q, r, phi_dot, theta_dot, psi_dot, u, v, w, V, alpha, beta, h,
+        *d, *ctrl, U1, U2, U3, X1 - (w1 + s * sth / cth), X2 - (w2 * cphi - w3 * sphi), X3 - s / cth,
+        nominal.thrust, model.trim.delta_e,
     )  # fmt: skip
 
 
@@ -223,7 +323,8 @@ def simulate(model: PlantModel, t_end: float, dt: float, command_fn=None, t0: fl
     times, rows = [], []
     for i in range(n + 1):
         t = t0 + i * dt
-        out = outputs(model, state, t)
+        rates = rates_at(model, state, t)
+        out = outputs(model, state, t, rates)
         times.append(t)
         rows.append(out)
         if i == n:
@@ -232,5 +333,5 @@ def simulate(model: PlantModel, t_end: float, dt: float, command_fn=None, t0: fl
             command = command_fn(t, dict(zip(OUTPUT_NAMES, out, strict=True)))
         else:
             command = (0.0, 0.0, 0.0) if model.params.allocation else model.trim.deflections
-        state = advance(model, state, t, dt, command)
+        state = advance(model, state, t, dt, command, rates)
     return times, rows

@@ -10,6 +10,7 @@ import math
 from dataclasses import fields
 
 from ifntsm_plant.fmi_support import (
+    FastRealAccess,
     Var,
     guard_hook,
     log_error,
@@ -26,6 +27,7 @@ from ifntsm_plant.model import (
     build_model,
     initial_state,
     outputs,
+    rates_at,
 )
 from ifntsm_plant.params import AircraftParams, check_params
 from ifntsm_plant.trim import TrimError
@@ -89,7 +91,7 @@ for _s, _t in _SURFACE_TEXT.items():
 OUTPUTS = [Var(n, "output", *_OUTPUT_INFO[n]) for n in OUTPUT_NAMES]
 _STATE_KEY = "_plant_state"
 
-class BwbAircraft(Fmi2Slave):
+class BwbAircraft(FastRealAccess, Fmi2Slave):
     """6-DoF blended-wing-body aircraft (eq. 1 with CG offset) with aerodynamics, actuators, control
     allocation, trim and uncertainty injection, after 'Robust IFNTSM-ESO Control Design for Aircraft Subject
     to Parameter Uncertainties'.
@@ -112,6 +114,7 @@ class BwbAircraft(Fmi2Slave):
         self._t0 = 0.0
         self._model = None
         self._state = None
+        self._rates = None  # derivative of _state at the last output time, reused by the next step
         self._steps = 0
 
     def setup_experiment(self, start_time, stop_time, tolerance):
@@ -150,6 +153,7 @@ class BwbAircraft(Fmi2Slave):
         self._model = None
         self._model = build_model(params)
         self._state = initial_state(self._model)
+        self._rates = None
         self._steps = 0
         self._write_outputs(self._t0)
 
@@ -159,7 +163,7 @@ class BwbAircraft(Fmi2Slave):
         if command is None:
             return False
         try:
-            state = advance(self._model, self._state, current_time, step_size, command)
+            state = advance(self._model, self._state, current_time, step_size, command, self._rates)
         except DomainError as exc:
             log_error(self, str(exc))
             return False
@@ -170,16 +174,19 @@ class BwbAircraft(Fmi2Slave):
 
     def _command(self, t):
         names = MOMENT_INPUTS if self._model.params.allocation else DEFLECTION_INPUTS
-        values = tuple(float(getattr(self, n)) for n in names)
-        for n, v in zip(names, values, strict=True):
-            if not math.isfinite(v):
-                log_error(self, f"plant: input {n} = {v} at t = {t:.6g} s is not finite; check its source")
-                return None
+        attrs = self.__dict__  # the inputs are plain attributes (fmi_support.FastRealAccess)
+        values = tuple([float(attrs[n]) for n in names])
+        total = sum(values)
+        if total - total != 0.0:  # NaN or inf somewhere (one test instead of three or six on the hot path)
+            for n, v in zip(names, values, strict=True):
+                if not math.isfinite(v):
+                    log_error(self, f"plant: input {n} = {v} at t = {t:.6g} s is not finite; check its source")
+                    return None
         return values
 
     def _write_outputs(self, t):
-        for name, value in zip(OUTPUT_NAMES, outputs(self._model, self._state, t), strict=True):
-            setattr(self, name, value)
+        self._rates = rates_at(self._model, self._state, t)
+        self.__dict__.update(zip(OUTPUT_NAMES, outputs(self._model, self._state, t, self._rates), strict=True))
 
     # FMU state: registered variables (pythonfmu's default) plus the hidden integrator state
     @guard_hook
@@ -202,4 +209,5 @@ class BwbAircraft(Fmi2Slave):
             self._model = build_model(params)
         x, delta = (tuple(float(v) for v in hidden[key]) for key in ("x", "delta"))
         self._state = PlantState(x, delta)
+        self._rates = None
         self._steps = int(hidden["steps"])
