@@ -5,8 +5,14 @@ from __future__ import annotations
 from pathlib import Path
 
 import pytest
+from hypothesis import settings
 
 from fmus.build import build_fmus
+
+# Deterministic property tests: the same examples on every run and machine (CI must not flake on a new seed or a
+# slow, shared core); `make fuzz` and COSIM_FUZZ_EXAMPLES explore further.
+settings.register_profile("cosim", derandomize=True, deadline=None, database=None)
+settings.load_profile("cosim")
 
 
 @pytest.fixture(scope="session")
