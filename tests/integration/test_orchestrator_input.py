@@ -26,21 +26,6 @@ def _problems(exc: pytest.ExceptionInfo) -> str:
     return str(exc.value)
 
 
-def crafted_fmu(src: Path, dest: Path, transform=None, drop: str | None = None, extra: dict | None = None) -> Path:
-    """Copy of an FMU with its modelDescription transformed, entries dropped or added."""
-    with zipfile.ZipFile(src) as zin, zipfile.ZipFile(dest, "w", zipfile.ZIP_DEFLATED) as zout:
-        for item in zin.infolist():
-            if drop and item.filename.startswith(drop):
-                continue
-            data = zin.read(item.filename)
-            if item.filename == "modelDescription.xml" and transform:
-                data = transform(data)
-            zout.writestr(item, data)
-        for name, data in (extra or {}).items():
-            zout.writestr(name, data)
-    return dest
-
-
 def gain_only_ssp(tmp_path: Path, fmu: Path, folder: str = "ssp") -> Path:
     root = k.system("root", [k.component("gain", "Gain.fmu", [k.connector("u", "input")])])
     return k.write_ssp_dir(tmp_path / folder, k.ssd(root), {"gain": fmu})
@@ -126,7 +111,7 @@ def test_ssv_and_model_description_with_a_doctype_are_refused(tmp_path, test_fmu
     ssp = write(tmp_path, signal_gain_ssd(gain_binds=[k.file_binding("resources/evil.ssv")]), test_fmus, files=files)
     with pytest.raises(ValidationError, match=r"resources/evil\.ssv: document has a DOCTYPE declaration; refused"):
         load_ssp(ssp)
-    evil = crafted_fmu(
+    evil = k.crafted_fmu(
         test_fmus["gain"],
         tmp_path / "Gain.fmu",
         lambda xml: xml.replace(b"?>\n", b"?>\n<!DOCTYPE x SYSTEM 'file:///etc/passwd'>\n", 1),
@@ -170,7 +155,7 @@ def test_unsupported_references(tmp_path, test_fmus):
     ],
 )
 def test_unsupported_or_broken_fmus(tmp_path, test_fmus, transform, expected):
-    fmu = crafted_fmu(test_fmus["gain"], tmp_path / "Gain.fmu", transform)
+    fmu = k.crafted_fmu(test_fmus["gain"], tmp_path / "Gain.fmu", transform)
     with pytest.raises(ValidationError, match=r"component 'gain': resources/" + expected):
         load_ssp(gain_only_ssp(tmp_path, fmu))
 
@@ -182,10 +167,10 @@ def test_missing_corrupt_or_binaryless_fmu(tmp_path, test_fmus):
     (folder / "resources" / "Gain.fmu").write_bytes(b"\x00garbage" * 100)
     with pytest.raises(ValidationError, match=r"component 'gain': resources/Gain\.fmu: not a zip archive"):
         load_ssp(folder)
-    crafted_fmu(test_fmus["gain"], folder / "resources" / "Gain.fmu", drop="modelDescription.xml")
+    k.crafted_fmu(test_fmus["gain"], folder / "resources" / "Gain.fmu", drop="modelDescription.xml")
     with pytest.raises(ValidationError, match=r"resources/Gain\.fmu: not an FMU \(no modelDescription\.xml"):
         load_ssp(folder)
-    crafted_fmu(test_fmus["gain"], folder / "resources" / "Gain.fmu", drop="binaries/linux64")
+    k.crafted_fmu(test_fmus["gain"], folder / "resources" / "Gain.fmu", drop="binaries/linux64")
     with pytest.raises(
         ValidationError,
         match=r"no binary for this platform \(binaries/linux64/Gain\.so\); "
@@ -310,7 +295,7 @@ def test_unsafe_archive_entries_are_refused_and_nothing_is_extracted(tmp_path, t
 
 
 def test_unsafe_entry_inside_an_fmu_is_refused(tmp_path, test_fmus):
-    evil = crafted_fmu(test_fmus["gain"], tmp_path / "Gain.fmu", extra={"../../evil.txt": b"x"})
+    evil = k.crafted_fmu(test_fmus["gain"], tmp_path / "Gain.fmu", extra={"../../evil.txt": b"x"})
     with pytest.raises(ValidationError, match=r"resources/Gain\.fmu: unsafe archive entries refused"):
         load_ssp(gain_only_ssp(tmp_path, evil))
 

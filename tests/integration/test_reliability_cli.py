@@ -27,22 +27,9 @@ pytest_plugins = ["cosim_fixtures"]  # test_fmus (built once per session), priva
 pytestmark = pytest.mark.usefixtures("private_tmp")
 
 
-def _copy_fmu(src: Path, dest: Path, transform=None, drop: str | None = None) -> Path:
-    """Copy of an FMU with its modelDescription transformed or entries dropped."""
-    with zipfile.ZipFile(src) as zin, zipfile.ZipFile(dest, "w", zipfile.ZIP_DEFLATED) as zout:
-        for item in zin.infolist():
-            if drop and item.filename.startswith(drop):
-                continue
-            data = zin.read(item.filename)
-            if item.filename == "modelDescription.xml" and transform:
-                data = transform(data)
-            zout.writestr(item, data)
-    return dest
-
-
 def _gain_with(tmp: Path, fmus, transform=None, drop=None) -> Path:
     folder = write(tmp, signal_gain_ssd(), fmus)
-    _copy_fmu(fmus["gain"], folder / "resources" / "Gain.fmu", transform, drop)
+    k.crafted_fmu(fmus["gain"], folder / "resources" / "Gain.fmu", transform, drop)
     return folder
 
 

@@ -177,3 +177,18 @@ def zip_dir(folder: Path, target: Path) -> Path:
             if p.is_file():
                 zf.write(p, p.relative_to(folder).as_posix())
     return target
+
+
+def crafted_fmu(src: Path, dest: Path, transform=None, drop: str | None = None, extra: dict | None = None) -> Path:
+    """Copy of an FMU with its modelDescription transformed, entries dropped or added."""
+    with zipfile.ZipFile(src) as zin, zipfile.ZipFile(dest, "w", zipfile.ZIP_DEFLATED) as zout:
+        for item in zin.infolist():
+            if drop and item.filename.startswith(drop):
+                continue
+            data = zin.read(item.filename)
+            if item.filename == "modelDescription.xml" and transform:
+                data = transform(data)
+            zout.writestr(item, data)
+        for name, data in (extra or {}).items():
+            zout.writestr(name, data)
+    return dest
