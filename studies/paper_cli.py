@@ -17,6 +17,7 @@ import time
 from pathlib import Path
 
 from orchestrator import CosimError, SimulationError, SspError
+from orchestrator.cli import add_subcommand
 
 from .scenarios import GRAMMAR, ScenarioError, named_scenarios, parse_scenario, run_for
 
@@ -78,26 +79,9 @@ def _positive_float(text: str) -> float:
     return value
 
 
-def _add(sub, name: str, common, func, help_: str, description: str, example: str) -> argparse.ArgumentParser:
-    try:
-        from orchestrator.cli import add_subcommand
-    except ImportError:  # an orchestrator without the helper: plain argparse
-        p = sub.add_parser(
-            name,
-            parents=[common],
-            help=help_,
-            description=description,
-            epilog=example,
-            formatter_class=argparse.RawDescriptionHelpFormatter,
-        )
-        p.set_defaults(func=func)
-        return p
-    return add_subcommand(sub, name, common, func, help_, description, example)
-
-
 def register(sub, common) -> None:
     """Add ``scenario``, ``reproduce`` and ``build`` to the ``cosim`` subparsers ``sub``."""
-    p = _add(
+    p = add_subcommand(
         sub,
         "scenario",
         common,
@@ -128,7 +112,7 @@ def register(sub, common) -> None:
     p.add_argument("--output-dir", type=Path, default=Path("results"), metavar="DIR", help="default: results")
     p.add_argument("--list", action="store_true", help="list the paper's named configurations and exit")
 
-    p = _add(
+    p = add_subcommand(
         sub,
         "reproduce",
         common,
@@ -157,7 +141,7 @@ def register(sub, common) -> None:
     )
     p.add_argument("--samples", type=_positive_int, metavar="N", help="Monte Carlo samples for --robustness")
 
-    p = _add(
+    p = add_subcommand(
         sub,
         "build",
         common,
