@@ -165,6 +165,37 @@ def child_libcosim(spec: dict) -> dict:
     return {"walls": [sim], "load": load}
 
 
+def child_floor(spec: dict) -> dict:
+    """The FMI hand-off alone: per FMU, an ``fmi2GetReal`` of no values (ctypes, pythonfmu's C++, one Python
+    call that returns ``[]``), timed on the orchestrator's bare functions; and the FMI calls per step."""
+    import ctypes
+    import logging
+
+    from orchestrator import Simulation, load_ssp
+    from orchestrator.plan import bare_function
+
+    logging.getLogger("orchestrator").setLevel(logging.ERROR)
+    per_call: dict[str, float] = {}
+    calls = 0
+    with load_ssp(spec["ssp"]) as system, Simulation(system, reuse=True) as sim:
+        sim.run(stop_time=spec["step"], step=spec["step"], keep_array=False)  # instances kept (terminated)
+        inputs = {lk.dst for lk in system.links if not lk.parameter}
+        reads = {lk.src for lk in system.links if not lk.parameter}
+        for name, inst in sim._instances.items():
+            calls += 1 + (name in inputs) + (name in reads)
+            get = bare_function(inst.raw["fmi2GetReal"])
+            comp, vr, n0, buf = ctypes.c_void_p(inst.fmu.component), (ctypes.c_uint * 1)(), ctypes.c_size_t(0), (
+                ctypes.c_double * 1)()  # fmt: skip
+            best = float("inf")
+            for _ in range(5):
+                t0 = time.perf_counter()
+                for _ in range(20000):
+                    get(comp, vr, n0, buf)
+                best = min(best, (time.perf_counter() - t0) / 20000)
+            per_call[name] = best
+    return {"per_call": per_call, "calls_per_step": calls}
+
+
 def child_memory(spec: dict) -> dict:
     """Peak Python allocations (tracemalloc) of one orchestrator run (tracing slows it: not a timing)."""
     import tracemalloc
@@ -183,6 +214,7 @@ CHILDREN = {
     "cores": child_cores,
     "fmpy": child_fmpy,
     "libcosim": child_libcosim,
+    "floor": child_floor,
     "memory": child_memory,
 }
 
@@ -308,6 +340,15 @@ def split_table(rep: Report, ssp: Path, stop: float, step: float, main: dict) ->
     init, rec = spent.get("initialization", 0.0), spent.get("recording", 0.0)
     rest = wall - fmi_total - init - rec - overhead
     rep.out()
+    floor = spawn({"kind": "floor", "ssp": str(ssp), "step": step})
+    hand_off = median(floor["per_call"].values())
+    least = hand_off * floor["calls_per_step"]
+    core_step = sum(r["cores"].values()) / n
+    rep.out("hand-off floor of one FMI call (fmi2GetReal of no values: ctypes + pythonfmu's C++ + a Python call): "
+            + ", ".join(f"{c} {t * 1e6:.2f}" for c, t in floor["per_call"].items()) + " us")  # fmt: skip
+    rep.out(f"{floor['calls_per_step']} FMI calls per step -> at least {least * 1e6:.1f} us/step of FMI layer with "
+            f"no master and empty slaves: {least / (least + core_step):.0%} of the wall over these cores "
+            f"({core_step * 1e6:.1f} us/step)")  # fmt: skip
     rep.out(f"inside FMUs (doStep + set/get): {fmi_total / wall:.1%}; recording (CSV row + array): "
             f"{rec / wall:.1%} ({rec / n * 1e6:.1f} us/step); master's other work (copies, NaN check, loop): "
             f"{rest / wall:.1%} ({rest / n * 1e6:.1f} us/step); instantiation + initialization: "

@@ -13,6 +13,7 @@ from __future__ import annotations
 import dataclasses
 import functools
 import math
+import operator
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 
@@ -123,33 +124,66 @@ def index_real_variables(slave) -> None:
             settable[vr] = name
     slave._fmi_real_names = tuple(names)
     slave._fmi_real_settable = settable
+    slave._fmi_get_vrs = slave._fmi_set_vrs = None  # FastRealAccess resolves requests anew
 
 
 class FastRealAccess:
     """Mixin (put it before ``Fmi2Slave``) with a batched ``get_real``/``set_real`` on the instance dict.
 
     pythonfmu's own versions call a Python lambda, ``isinstance`` and ``getattr``/``setattr`` per value (about
-    0.35 us each); these are two list/dict lookups per value, 5-7x faster for a few dozen values. Behaviour is
-    pythonfmu's: values in request order, a non-Real or unknown reference raises pythonfmu's ``TypeError``
-    (the fallback below reproduces it), and a value set mid-batch before such an error stays set.
+    0.35 us each). A master asks for the same value references step after step, so the attribute names of the
+    last request are kept: a repeated request is one list comparison and one ``operator.itemgetter`` (or
+    ``dict.update``) call, 0.7 us for 41 values against 1.3 us for a per-value lookup and 14 us for pythonfmu's.
+    Behaviour is pythonfmu's: values in request order, a non-Real or unknown reference raises pythonfmu's
+    ``TypeError`` (the fallback below reproduces it), and a value set mid-batch before such an error stays set.
     """
 
+    _fmi_get_vrs = _fmi_set_vrs = None  # the last request (the host's list) and what it resolved to
+    _fmi_getter = _fmi_set_names = None
+
     def get_real(self, vrs):
-        attrs = self.__dict__
-        names = self._fmi_real_names
-        try:
-            return [attrs[names[vr]] for vr in vrs]
-        except (KeyError, IndexError, TypeError):
-            return super().get_real(vrs)
+        if vrs != self._fmi_get_vrs:
+            self._fmi_getter = _attribute_getter(self._fmi_real_names, vrs)
+            self._fmi_get_vrs = list(vrs)
+        getter = self._fmi_getter
+        if getter is not None:
+            try:
+                return list(getter(self.__dict__))
+            except KeyError:  # an attribute not (yet) in the instance dict
+                pass
+        return super().get_real(vrs)
 
     def set_real(self, vrs, values):
-        attrs = self.__dict__
-        names = self._fmi_real_settable
-        try:
-            for vr, value in zip(vrs, values):  # noqa: B905 (the C side passes equal lengths)
-                attrs[names[vr]] = value
-        except (KeyError, TypeError):
+        if vrs != self._fmi_set_vrs:
+            self._fmi_set_names = _settable_names(self._fmi_real_settable, vrs)
+            self._fmi_set_vrs = list(vrs)
+        names = self._fmi_set_names
+        if names is None or len(values) != len(names):
             super().set_real(vrs, values)
+        else:
+            self.__dict__.update(zip(names, values, strict=True))
+
+
+def _attribute_getter(names: Sequence[str | None], vrs):
+    """``attrs -> tuple of values`` for the Real references ``vrs``, or None if one is not a plain attribute."""
+    try:
+        wanted = [names[vr] for vr in vrs]
+    except (IndexError, TypeError):
+        return None
+    if None in wanted:
+        return None
+    if len(wanted) == 1:
+        (name,) = wanted
+        return lambda attrs: (attrs[name],)
+    return operator.itemgetter(*wanted) if wanted else (lambda attrs: ())
+
+
+def _settable_names(settable: dict[int, str], vrs) -> list[str] | None:
+    """Attribute names for setting the Real references ``vrs``, or None if one is not settable that way."""
+    try:
+        return [settable[vr] for vr in vrs]
+    except (KeyError, TypeError):
+        return None
 
 
 def params_from_slave(slave, params_class: type):

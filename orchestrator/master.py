@@ -579,23 +579,33 @@ class Simulation:
     # -- the loop
 
     def _recorder(self, plan: Plan, writer: ResultWriter):
+        """``record(t)``: one result row from the values read this step (one gather, no allocation)."""
         row = np.zeros(len(writer.columns))
         n_cols = len(writer.columns) - 1
-        contiguous = len(plan.rec_int) == 0 and np.array_equal(plan.rec_real_cols, np.arange(1, n_cols + 1))
-        rvals, ivals, take = plan.rvals, plan.ivals, np.take
+        take_r, take_i = plan.rvals.take, plan.ivals.take  # bound methods: numpy.take's wrapper costs as much
         rec_r, rec_rc, rec_i, rec_ic = plan.rec_real, plan.rec_real_cols, plan.rec_int, plan.rec_int_cols
         out = row[1:]
+        if len(rec_i) == 0 and np.array_equal(rec_rc, np.arange(1, n_cols + 1)):
 
-        def record(t: float) -> None:
+            def record(t: float) -> None:  # Real columns only, in rvals order or not: one take into the row
+                row[0] = t
+                take_r(rec_r, out=out)
+                writer.append(row)
+
+            return record
+        # mixed Real and integer columns: gather each into its own buffer, then scatter into the row
+        r_buf, i_buf, put = np.zeros(len(rec_r)), np.zeros(len(rec_i), dtype=plan.ivals.dtype), row.put
+
+        def record_mixed(t: float) -> None:
             row[0] = t
-            if contiguous:
-                take(rvals, rec_r, out=out)
-            else:
-                row[rec_rc] = rvals[rec_r]
-                row[rec_ic] = ivals[rec_i]
+            if len(r_buf):
+                take_r(rec_r, out=r_buf)
+                put(rec_rc, r_buf)
+            take_i(rec_i, out=i_buf)
+            put(rec_ic, i_buf)
             writer.append(row)
 
-        return record
+        return record_mixed
 
     def _watched_loop(self, units, plan, grid, writer, algorithm, opts, guard, watchdog) -> None:
         """:meth:`_loop`, with the step time limit's watchdog armed around it when there is one."""

@@ -2,7 +2,12 @@
 
 Built once per run by :func:`build_plan`; the step loop then only indexes preallocated ctypes arrays. All Real
 values read from the FMUs live in one numpy array (``rvals``), each FMU's part shared with the ctypes array that
-``fmi2GetReal`` writes into, so that recording a result row is one ``numpy.take``.
+``fmi2GetReal`` writes into, so that recording a result row is one ``numpy.take`` and gathering an FMU's Real
+inputs is another.
+
+The per-step FMI functions are called through prototypes without ``argtypes`` on arguments built once (a
+``c_void_p`` component, ``c_size_t`` counts, ``c_double`` times whose ``.value`` is updated): ctypes then
+converts nothing per call, 0.3-0.5 us less per call than fmpy's typed functions (``benchmarks/bench.py``).
 """
 
 from __future__ import annotations
@@ -19,6 +24,16 @@ from .fmi import FmuInstance
 from .system import System
 
 _INT_TYPES = ("Integer", "Enumeration", "Boolean")
+_BARE = ctypes.CFUNCTYPE(ctypes.c_int)  # returns fmi2Status; arguments are passed as ready ctypes objects
+
+
+def bare_function(fn):
+    """The C function behind one of fmpy's typed ctypes functions, as a prototype without argtypes.
+
+    Calls must pass ctypes objects of the exact C types (``c_void_p``, ``c_size_t``, ``c_double``, arrays).
+    The FMU's library must stay loaded while the result is used (the :class:`FmuInstance` holds it).
+    """
+    return _BARE(ctypes.cast(fn, ctypes.c_void_p).value)
 
 
 class Channel:
@@ -43,7 +58,7 @@ class Channel:
         self.type = type_
         key = "Boolean" if type_ == "Boolean" else "Integer"
         self.set_call, self.get_call = f"fmi2Set{key}", f"fmi2Get{key}"
-        self.set_fn, self.get_fn = inst.raw[self.set_call], inst.raw[self.get_call]
+        self.set_fn, self.get_fn = bare_function(inst.raw[self.set_call]), bare_function(inst.raw[self.get_call])
         self.n_in = self.n_out = 0
         self.copies: list = []
 
@@ -52,19 +67,23 @@ class Channel:
         for i, src, j in self.copies:
             buf[i] = src[j]
         if self.n_in:
-            st = self.set_fn(unit.comp, self.vr_in, self.n_in, buf)
+            st = self.set_fn(unit.comp, self.vr_in, ctypes.c_size_t(self.n_in), buf)
             if st > 1:
                 unit.inst.check(self.set_call, st, t)
 
     def pull(self, unit: Unit, t: float) -> None:
         if self.n_out:
-            st = self.get_fn(unit.comp, self.vr_out, self.n_out, self.buf_out)
+            st = self.get_fn(unit.comp, self.vr_out, ctypes.c_size_t(self.n_out), self.buf_out)
             if st > 1:
                 unit.inst.check(self.get_call, st, t)
 
 
 class Unit:
-    """One FMU instance with its preallocated value-reference and value arrays (built once per run)."""
+    """One FMU instance with its preallocated value-reference and value arrays (built once per run).
+
+    ``do_step``, ``set_real`` and ``get_real`` are the bare C functions (:func:`bare_function`): ``do_step`` takes
+    ``(c_void_p component, c_double t, c_double h, int)``.
+    """
 
     __slots__ = (
         "name",
@@ -75,63 +94,75 @@ class Unit:
         "get_real",
         "rvr_in",
         "n_rin",
+        "c_rin",
         "rset",
-        "rcopy",
+        "rset_np",
+        "gather",
+        "rsrc",
         "raff",
         "rvr_out",
         "n_rout",
+        "c_rout",
         "rget",
+        "rget_mv",
         "rnames",
         "channels",
         "check_finite",
         "init_links",
+        "c_t",
+        "c_h",
     )
 
     def __init__(self, name: str, inst: FmuInstance, check_finite: bool):
-        self.name, self.inst, self.comp = name, inst, inst.fmu.component
+        self.name, self.inst, self.comp = name, inst, ctypes.c_void_p(inst.fmu.component)
         raw = inst.raw
-        self.do_step, self.set_real, self.get_real = raw["fmi2DoStep"], raw["fmi2SetReal"], raw["fmi2GetReal"]
+        self.do_step, self.set_real, self.get_real = (
+            bare_function(raw[f]) for f in ("fmi2DoStep", "fmi2SetReal", "fmi2GetReal")
+        )
         self.n_rin = self.n_rout = 0
-        self.rcopy: list = []
-        self.raff: list = []
+        self.gather = None  # rvals.take
+        self.rsrc = np.zeros(0, dtype=np.intp)  # per Real input: its source's index in rvals
+        self.raff: list = []  # (input index, a, b): input = a * source + b, after the gather
         self.rnames: list[str] = []
         self.channels: list[Channel] = []
         self.check_finite = check_finite
         self.init_links: list = []  # (type, vr, src buffer, index, a, b) of parameter links
+        self.c_t, self.c_h = ctypes.c_double(), ctypes.c_double()
 
     def push(self, t: float) -> None:
         """Set this FMU's connected inputs from the current outputs of their sources."""
-        rset = self.rset
-        for i, src, j in self.rcopy:
-            rset[i] = src[j]
-        for i, src, j, a, b in self.raff:
-            rset[i] = a * src[j] + b
         if self.n_rin:
-            st = self.set_real(self.comp, self.rvr_in, self.n_rin, rset)
+            self.gather(self.rsrc, out=self.rset_np)
+            rset = self.rset
+            for i, a, b in self.raff:
+                rset[i] = a * rset[i] + b
+            st = self.set_real(self.comp, self.rvr_in, self.c_rin, rset)
             if st > 1:
                 self.inst.check("fmi2SetReal", st, t)
         for ch in self.channels:
             ch.push(self, t)
 
     def step(self, t: float, h: float) -> None:
-        st = self.do_step(self.comp, t, h, 1)
+        self.c_t.value, self.c_h.value = t, h
+        st = self.do_step(self.comp, self.c_t, self.c_h, 1)
         if st > 1:
             self.inst.check("fmi2DoStep", st, t)
 
     def pull(self, t: float) -> None:
         """Read this FMU's outputs (and recorded variables) into its buffers."""
         if self.n_rout:
-            st = self.get_real(self.comp, self.rvr_out, self.n_rout, self.rget)
+            st = self.get_real(self.comp, self.rvr_out, self.c_rout, self.rget)
             if st > 1:
                 self.inst.check("fmi2GetReal", st, t)
             if self.check_finite:
-                s = sum(self.rget)
-                if s - s:  # NaN (or Inf, since inf - inf is NaN): find which
+                s = sum(self.rget_mv)  # a memoryview: 10x faster to sum than the ctypes array
+                if s - s:  # NaN (or Inf, since inf - inf is NaN; or a finite overflow): find which
                     self._raise_non_finite(t)
         for ch in self.channels:
             ch.pull(self, t)
 
     def _raise_non_finite(self, t: float) -> None:
+        """Raise naming the first NaN/Inf output; return if there is none (the sum of finite values overflowed)."""
         for name, x in zip(self.rnames, self.rget, strict=False):
             if x != x or x in (float("inf"), float("-inf")):
                 self.inst.failed = True
@@ -193,7 +224,9 @@ def build_plan(system: System, instances: dict[str, FmuInstance], record, check_
         u = units[name] = Unit(name, instances[name], check_finite)
         rv = kinds["Real"]
         u.rvr_out, u.n_rout, u.rnames = _vr_array([v.vr for v in rv]), len(rv), [v.name for v in rv]
+        u.c_rout = ctypes.c_size_t(len(rv))
         u.rget = _c_view(rvals, ctypes.c_double, r_off, len(rv))
+        u.rget_mv = memoryview(rvals[r_off : r_off + len(rv)])
         where.update({(name, v.name): (u.rget, j, r_off + j) for j, v in enumerate(rv)})
         r_off += len(rv)
         for kind in ("Integer", "Boolean"):
@@ -204,7 +237,7 @@ def build_plan(system: System, instances: dict[str, FmuInstance], record, check_
             where.update({(name, v.name): (ch.buf_out, j, i_off + j) for j, v in enumerate(iv)})
             i_off += len(iv)
             u.channels.append(ch)
-    _wire_inputs(system, {c.name: c for c in system.components}, units, where)
+    _wire_inputs(system, {c.name: c for c in system.components}, units, where, rvals)
     for u in units.values():
         u.channels = [ch for ch in u.channels if ch.n_in or ch.n_out]
     rec_r = [(col, where[(c, v.name)][2]) for col, (c, v) in enumerate(record, 1) if v.type == "Real"]
@@ -216,8 +249,8 @@ def build_plan(system: System, instances: dict[str, FmuInstance], record, check_
     return Plan(units, rvals, ivals, idx(rec_r, 1), idx(rec_r, 0), idx(rec_i, 1), idx(rec_i, 0))
 
 
-def _wire_inputs(system: System, comps, units: dict[str, Unit], where) -> None:
-    """Per consumer: the arrays it sets each step and the copies that fill them from the producers' buffers."""
+def _wire_inputs(system: System, comps, units: dict[str, Unit], where, rvals: np.ndarray) -> None:
+    """Per consumer: the arrays it sets each step and the gather/copies that fill them from the producers'."""
     incoming: dict[str, list] = {name: [] for name in comps}
     for lk in system.links:
         incoming[lk.dst].append(lk)
@@ -226,13 +259,13 @@ def _wire_inputs(system: System, comps, units: dict[str, Unit], where) -> None:
         fmu_vars = comps[name].fmu.variables
         real = [lk for lk in links if not lk.parameter and fmu_vars[lk.dst_var].type == "Real"]
         u.rvr_in, u.n_rin = _vr_array([fmu_vars[lk.dst_var].vr for lk in real]), len(real)
-        u.rset = (ctypes.c_double * max(1, len(real)))()
-        for i, lk in enumerate(real):
-            buf, j, _ = where[(lk.src, lk.src_var)]
-            if lk.identity:
-                u.rcopy.append((i, buf, j))
-            else:
-                u.raff.append((i, buf, j, lk.a, lk.b))
+        u.c_rin = ctypes.c_size_t(len(real))
+        u.rset_np = np.zeros(len(real))
+        u.rset = _c_view(u.rset_np, ctypes.c_double, 0, len(real))
+        u.gather = rvals.take  # the bound method: numpy.take's Python wrapper costs as much again
+        # a Real input has a Real source (check.py refuses type mismatches): its value is in rvals
+        u.rsrc = np.array([where[(lk.src, lk.src_var)][2] for lk in real], dtype=np.intp)
+        u.raff = [(i, lk.a, lk.b) for i, lk in enumerate(real) if not lk.identity]
         for ch in u.channels:
             mine = [
                 lk

@@ -1,8 +1,14 @@
-"""Results as the run goes: a CSV file written row by row, and optionally an in-memory array.
+"""Results as the run goes: a CSV file written block by block, and optionally an in-memory array.
 
-CSV format: a header ``time,component.variable,...`` then one row per output time; Reals are written with
-``repr`` (shortest text that reads back to the same double), Integers and Booleans as integers. The file is
-flushed every ``flush_every`` rows and closed (flushed) on success, error and interrupt alike.
+CSV format: a header ``time,component.variable,...`` then one row per output time. Reals are written as the
+shortest text that reads back to the same double (``float(text)`` restores the value bit for bit): orjson's
+writer, e.g. ``0.1``, ``1e-7``, ``2.5e+16``; a block containing NaN or Inf is written with Python's ``repr``
+(``nan``, ``inf``), which JSON has no words for. Integers and Booleans are written as integers.
+
+Rows are kept in a block of ``flush_every`` rows, formatted together and flushed to the file when the block is
+full and on close (success, error and interrupt alike): formatting a block costs about 1 us per row of 64 values
+against 30-60 us with ``repr`` row by row (measured in ``benchmarks/bench.py``'s recording table). At most
+``flush_every`` rows are held in memory and lost if the process itself dies.
 """
 
 from __future__ import annotations
@@ -15,6 +21,11 @@ from pathlib import Path
 import numpy as np
 
 from .errors import CosimError
+
+try:  # a declared dependency; the pure-Python formatter below is the fallback, and the path for NaN/Inf
+    import orjson as _orjson
+except ImportError:  # pragma: no cover - exercised by tests/unit/test_results.py through monkeypatch
+    _orjson = None
 
 _DTYPES = {"Real": np.float64, "Integer": np.int64, "Enumeration": np.int64, "Boolean": np.bool_}
 
@@ -35,7 +46,7 @@ class ResultWriter:
     keep : bool
         Keep an in-memory array (memory grows with the run); False keeps memory flat.
     flush_every : int
-        Rows between flushes of the CSV file.
+        Rows per block of the CSV file: formatted, written and flushed together.
     """
 
     def __init__(
@@ -61,16 +72,19 @@ class ResultWriter:
             ) from None
         self._flush_every = max(1, int(flush_every))
         self._file = None
+        self._int_cols = [i for i, t in enumerate(self.types) if t != "Real"]
         self._fmt = ",".join("%d" if t != "Real" else "%r" for t in self.types) + "\n"
+        self._block = np.empty((self._flush_every if self.path is not None else 0, len(self.columns)))
+        self._nb = 0  # rows in the block, not yet written
         if self.path is not None:
             try:
                 self.path.parent.mkdir(parents=True, exist_ok=True)
-                self._file = open(self.path, "w", newline="", buffering=1 << 16)
+                self._file = open(self.path, "wb", buffering=1 << 16)
             except OSError as exc:
                 raise CosimError(f"{self.path}: cannot write results ({exc.strerror})") from None
             header = io.StringIO()
             csv.writer(header, lineterminator="\n").writerow(self.columns)
-            self._file.write(header.getvalue())
+            self._file.write(header.getvalue().encode("utf-8"))
 
     def append(self, row: np.ndarray) -> None:
         """Add one row (``row[0]`` is the time); ``row`` may be reused by the caller afterwards."""
@@ -79,16 +93,24 @@ class ResultWriter:
                 self._data = np.concatenate([self._data, np.empty_like(self._data[: max(1, len(self._data))])])
             self._data[self.n] = row
         if self._file is not None:
-            self._file.write(self._fmt % tuple(row.tolist()))
-            if (self.n + 1) % self._flush_every == 0:
-                self._file.flush()
+            self._block[self._nb] = row
+            self._nb += 1
+            if self._nb == self._flush_every:
+                self._write_block()
         self.n += 1
 
+    def _write_block(self) -> None:
+        """Format the rows of the block, write and flush them."""
+        nb, self._nb = self._nb, 0
+        if nb:
+            self._file.write(format_rows(self._block[:nb], self._int_cols, self._fmt))
+            self._file.flush()
+
     def close(self) -> None:
-        """Flush and close the CSV file (idempotent)."""
+        """Write the rows still in the block, flush and close the CSV file (idempotent)."""
         if self._file is not None:
             try:
-                self._file.flush()
+                self._write_block()
             finally:
                 self._file.close()
                 self._file = None
@@ -98,6 +120,31 @@ class ResultWriter:
         if self._data is None:
             return None
         return to_structured(self._data[: self.n], self.columns, self.types)
+
+
+def format_rows(rows: np.ndarray, int_cols: Sequence[int] = (), fmt: str | None = None) -> bytes:
+    """CSV lines (``\\n``-terminated, UTF-8) of ``rows``, shape (n, columns); ``int_cols`` are written as integers.
+
+    Exact: every Real reads back to the same double. orjson formats finite blocks (about 1 us per row of 64
+    values); a block with NaN or Inf, or without orjson, goes through ``fmt`` (``%r``/``%d`` per column).
+    """
+    n = len(rows)
+    if not n:
+        return b""
+    if _orjson is not None and np.isfinite(rows).all():
+        if int_cols:
+            lines = rows.tolist()
+            for line in lines:
+                for c in int_cols:
+                    line[c] = int(line[c])
+            text = _orjson.dumps(lines)
+        else:
+            text = _orjson.dumps(np.ascontiguousarray(rows), option=_orjson.OPT_SERIALIZE_NUMPY)
+        return text[2:-2].replace(b"],[", b"\n") + b"\n"  # [[a,b],[c,d]] -> a,b\nc,d\n
+    if fmt is None:
+        ints = set(int_cols)
+        fmt = ",".join("%d" if c in ints else "%r" for c in range(rows.shape[1])) + "\n"
+    return "".join([fmt % tuple(line) for line in rows.tolist()]).encode("utf-8")
 
 
 def to_structured(data: np.ndarray, columns: Sequence[str], types: Sequence[str]) -> np.ndarray:

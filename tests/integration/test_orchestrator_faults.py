@@ -183,7 +183,7 @@ def test_an_fmi2error_status_stops_the_run(tmp_path, test_fmus, monkeypatch):
         original(self, name, inst, check_finite)
         if name == "gain":
             real = self.do_step
-            self.do_step = lambda c, t, h, flag: 3 if t > 0.25 else real(c, t, h, flag)
+            self.do_step = lambda c, t, h, flag: 3 if t.value > 0.25 else real(c, t, h, flag)  # t: c_double
 
     monkeypatch.setattr(plan.Unit, "__init__", patched)
     with load_ssp(write(tmp_path, signal_gain_ssd(), test_fmus)) as system:

@@ -111,7 +111,7 @@ def test_a_timeout_whose_exception_is_swallowed_still_stops_the_run(tmp_path, te
     original = plan.Unit.__init__
 
     def slow_step(real, c, t, h, flag):
-        end = time.monotonic() + (0.6 if abs(t - t_slow) < 1e-9 else 0.0)
+        end = time.monotonic() + (0.6 if abs(t.value - t_slow) < 1e-9 else 0.0)  # t: c_double
         while True:
             try:
                 while time.monotonic() < end:
