@@ -130,8 +130,11 @@ def table_values(times: np.ndarray, values: np.ndarray, t: np.ndarray, interpola
     inside = (i >= 0) & (i < last)
     j = np.clip(i, 0, last - 1)
     width = times[j + 1] - times[j]  # > 0 wherever `inside` (a repeated time is never the row before t)
-    w = np.clip((t - times[j]) / np.where(width > 0.0, width, 1.0), 0.0, 1.0)
-    return np.where(inside, values[j] + w * (values[j + 1] - values[j]), held)
+    with np.errstate(over="ignore"):  # a tiny width: the ratio overflows to inf, clipped to 1 (the next row)
+        w = np.clip((t - times[j]) / np.where(width > 0.0, width, 1.0), 0.0, 1.0)
+    # (1 - w) a + w b rather than a + w (b - a): b - a overflows for values of opposite sign near the float
+    # range, and 0 * inf would make the row's own value NaN
+    return np.where(inside, (1.0 - w) * values[j] + w * values[j + 1], held)
 
 
 # ------------------------------------------------------------------------------------------------- inputs

@@ -167,6 +167,16 @@ def test_linear_interpolates_between_rows_and_holds_outside():
     np.testing.assert_allclose(got, [1.0, 1.0, 1.5, 3.0, 4.0, 5.0, 5.0], rtol=1e-15)
 
 
+def test_linear_is_exact_at_the_rows_and_finite_near_the_float_range():
+    big = np.finfo(float).max
+    times, values = np.array([0.0, 1.0, 2.0]), np.array([-big, big, 0.5])
+    with np.errstate(all="raise"):  # no overflow may escape (b - a would be inf here, and 0 * inf NaN)
+        got = table_values(times, values, np.array([0.0, 0.5, 1.0, 1.5, 2.0]), "linear", 0.0)
+    assert got[0] == -big and got[2] == big and got[4] == 0.5  # each row's own value exactly
+    assert got[1] == pytest.approx(0.0, abs=1e293)  # halfway between -max and +max
+    assert np.isfinite(got).all()
+
+
 def test_a_row_within_the_tolerance_counts_as_reached():
     # 3 * 0.3 = 0.8999999999999999 < 0.9: the grid point is the table's 0.9 s for any purpose but rounding
     t = np.array([3 * 0.3])
