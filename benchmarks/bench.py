@@ -10,7 +10,8 @@ machine in one run, every configuration in a fresh process (its own peak RSS), m
 3. a minimal hand-written fmpy loop over the same FMUs (``fmpy_loop.py``, batched get/set, nothing recorded);
 4. libcosim running models.ssp (``libcosim_run.py``, C++ master, Jacobi);
 5. where the time goes: each core alone, each FMU's ``fmi2DoStep`` and ``fmi2SetReal``/``fmi2GetReal`` through
-   the orchestrator, and the orchestrator's own work (copies, NaN check, recording), as fractions of the wall.
+   the orchestrator, and the orchestrator's own work (copies, NaN check, recording), as fractions of the wall;
+   and the hand-off floor of one FMI call (an ``fmi2GetReal`` of no values), the least any master pays per call.
 
 Then how the cost grows with the step count (0.5 / 1 / 2 ms) and with the recorded variables, and whether
 memory stays flat in the run length (15 s vs 60 s, CSV only). Run: ``make bench`` or
