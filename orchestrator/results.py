@@ -5,10 +5,11 @@ shortest text that reads back to the same double (``float(text)`` restores the v
 writer, e.g. ``0.1``, ``1e-7``, ``2.5e+16``; a block containing NaN or Inf is written with Python's ``repr``
 (``nan``, ``inf``), which JSON has no words for. Integers and Booleans are written as integers.
 
-Rows are kept in a block of ``flush_every`` rows, formatted together and flushed to the file when the block is
-full and on close (success, error and interrupt alike): formatting a block costs about 1 us per row of 64 values
-against 30-60 us with ``repr`` row by row (measured in ``benchmarks/bench.py``'s recording table). At most
-``flush_every`` rows are held in memory and lost if the process itself dies.
+Rows are kept in a block of ``flush_every`` rows (at most 1024), formatted together and written when the block
+is full, the file flushed every ``flush_every`` rows and on close (success, error and interrupt alike).
+Formatting a block costs about 1 us per row of 64 values against 30-60 us with ``repr`` row by row (recording is
+4.3 us per step in all in ``benchmarks/bench.py``'s section 5). Rows not yet flushed are lost only if the
+process itself dies.
 """
 
 from __future__ import annotations
@@ -27,6 +28,7 @@ try:  # a declared dependency; the pure-Python formatter below is the fallback, 
 except ImportError:  # pragma: no cover - exercised by tests/unit/test_results.py through monkeypatch
     _orjson = None
 
+_MAX_BLOCK = 1024  # rows formatted together at most (64 columns: 0.5 MiB)
 _DTYPES = {"Real": np.float64, "Integer": np.int64, "Enumeration": np.int64, "Boolean": np.bool_}
 
 
@@ -46,7 +48,8 @@ class ResultWriter:
     keep : bool
         Keep an in-memory array (memory grows with the run); False keeps memory flat.
     flush_every : int
-        Rows per block of the CSV file: formatted, written and flushed together.
+        Rows between flushes of the CSV file; rows are formatted and written in blocks of this many (at most
+        1024).
     """
 
     def __init__(
@@ -74,8 +77,11 @@ class ResultWriter:
         self._file = None
         self._int_cols = [i for i, t in enumerate(self.types) if t != "Real"]
         self._fmt = ",".join("%d" if t != "Real" else "%r" for t in self.types) + "\n"
-        self._block = np.empty((self._flush_every if self.path is not None else 0, len(self.columns)))
+        # the block holds at most _MAX_BLOCK rows whatever flush_every asks: memory stays bounded
+        rows = min(self._flush_every, _MAX_BLOCK) if self.path is not None else 0
+        self._block = np.empty((rows, len(self.columns)))
         self._nb = 0  # rows in the block, not yet written
+        self._unflushed = 0  # rows written to the file object since its last flush
         if self.path is not None:
             try:
                 self.path.parent.mkdir(parents=True, exist_ok=True)
@@ -95,22 +101,25 @@ class ResultWriter:
         if self._file is not None:
             self._block[self._nb] = row
             self._nb += 1
-            if self._nb == self._flush_every:
+            if self._nb == len(self._block):
                 self._write_block()
         self.n += 1
 
-    def _write_block(self) -> None:
-        """Format the rows of the block, write and flush them."""
+    def _write_block(self, flush: bool = False) -> None:
+        """Format the rows of the block and write them; flush every ``flush_every`` rows (or when asked)."""
         nb, self._nb = self._nb, 0
         if nb:
             self._file.write(format_rows(self._block[:nb], self._int_cols, self._fmt))
+            self._unflushed += nb
+        if flush or self._unflushed >= self._flush_every:
             self._file.flush()
+            self._unflushed = 0
 
     def close(self) -> None:
         """Write the rows still in the block, flush and close the CSV file (idempotent)."""
         if self._file is not None:
             try:
-                self._write_block()
+                self._write_block(flush=True)
             finally:
                 self._file.close()
                 self._file = None

@@ -90,3 +90,15 @@ def test_without_orjson_the_same_values_are_written(monkeypatch, int_cols):
 
 def test_an_empty_block_writes_nothing():
     assert format_rows(np.empty((0, 3))) == b""
+
+
+def test_a_large_flush_interval_keeps_the_block_bounded(tmp_path):
+    path = tmp_path / "r.csv"
+    w = ResultWriter(["x"], ["Real"], 0, path, keep=False, flush_every=10**9)
+    assert len(w._block) == results._MAX_BLOCK  # not 10**9 rows of memory
+    rows = np.column_stack([np.arange(3000) * 1e-3, np.sqrt(np.arange(3000.0))])
+    for row in rows:
+        w.append(row)
+    w.close()
+    back = read_results(path)
+    np.testing.assert_array_equal(back["x"], rows[:, 1])
