@@ -278,8 +278,11 @@ class Report:
             self.out(fmt.format(*r))
 
 
-def _row(label: str, wall: float, steps: int, stop: float, rss: float, extra: str = "") -> list[str]:
-    return [label, f"{wall:.3f}", f"{wall / steps * 1e6:.1f}", f"{stop / wall:.1f}", f"{rss:.0f}", extra]
+def _row(
+    label: str, wall: float, steps: int, stop: float, rss: float, extra: str = "", walls=None
+) -> list[str]:
+    spread = f"{min(walls):.3f}-{max(walls):.3f}" if walls and len(walls) > 1 else ""
+    return [label, f"{wall:.3f}", spread, f"{wall / steps * 1e6:.1f}", f"{stop / wall:.1f}", f"{rss:.0f}", extra]
 
 
 def main_table(rep: Report, ssp: Path, runs: int, stop: float, step: float, lib_runs: int) -> dict:
@@ -301,17 +304,21 @@ def main_table(rep: Report, ssp: Path, runs: int, stop: float, step: float, lib_
     rep.out()
     rows = [
         _row("1  cosim run, Gauss-Seidel (CSV, every output)", w["gs"], n, stop, res["gs"]["rss_mb"],
-             f"{res['gs']['rows']} rows x 64 columns"),
-        _row("1j cosim run, Jacobi (CSV, every output)", w["jacobi"], n, stop, res["jacobi"]["rss_mb"]),
+             f"{res['gs']['rows']} rows x 64 columns", res["gs"]["walls"]),
+        _row("1j cosim run, Jacobi (CSV, every output)", w["jacobi"], n, stop, res["jacobi"]["rss_mb"], "",
+             res["jacobi"]["walls"]),
         _row("   cosim run, whole CLI process (GS)", median([c[0] for c in cli]), n, stop, max(c[1] for c in cli),
-             "interpreter start, imports, unpacking"),
-        _row("2  four cores in one Python loop, no FMI", w["cores"], n, stop, res["cores"]["rss_mb"]),
-        _row("3  fmpy loop, preallocated ctypes, no recording", w["fmpy"], n, stop, res["fmpy"]["rss_mb"]),
-        _row("3b fmpy loop, FMU2Slave get/set API", w["fmpy_api"], n, stop, res["fmpy_api"]["rss_mb"]),
+             "interpreter start, imports, unpacking", [c[0] for c in cli]),
+        _row("2  four cores in one Python loop, no FMI", w["cores"], n, stop, res["cores"]["rss_mb"], "",
+             res["cores"]["walls"]),
+        _row("3  fmpy loop, preallocated ctypes, no recording", w["fmpy"], n, stop, res["fmpy"]["rss_mb"], "",
+             res["fmpy"]["walls"]),
+        _row("3b fmpy loop, FMU2Slave get/set API", w["fmpy_api"], n, stop, res["fmpy_api"]["rss_mb"], "",
+             res["fmpy_api"]["walls"]),
         _row("4  libcosim 0.0.6 (Jacobi, C++ master)", w["libcosim"], n, stop, max(r["rss_mb"] for r in lib),
-             f"+ {median([r['load'] for r in lib]):.2f} s load"),
+             f"+ {median([r['load'] for r in lib]):.2f} s load", [r["walls"][0] for r in lib]),
     ]  # fmt: skip
-    rep.table(["configuration", "wall [s]", "us/step", "RTF", "peak RSS [MiB]", ""], rows)
+    rep.table(["configuration", "wall [s]", "min-max [s]", "us/step", "RTF", "peak RSS [MiB]", ""], rows)
     rep.out()
     rep.out(f"ratios: 1/2 = {w['gs'] / w['cores']:.2f}   1/3 = {w['gs'] / w['fmpy']:.2f} (target <= 1.3)   "
             f"1/4 = {w['gs'] / w['libcosim']:.2f} (target <= 0.5)   1j/4 = {w['jacobi'] / w['libcosim']:.2f}   "
