@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import dataclasses
 import functools
+import inspect
 import math
 import operator
 from collections.abc import Iterable, Sequence
@@ -232,18 +233,30 @@ def guard_hook(method):
     """Decorate every pythonfmu hook that may raise: the instance is pinned (:func:`pin_before_raise`) first.
 
     Covers deliberate raises (bad parameters) and unexpected ones alike, in initialization, ``do_step`` and the
-    FMU-state hooks.
+    FMU-state hooks. ``do_step(self, current_time, step_size)`` (pythonfmu's signature) gets a wrapper with the same
+    two arguments, which calls it without packing ``*args``/``**kwargs``: it runs every step.
     """
+    code = method.__code__
+    simple = not code.co_kwonlyargcount and not code.co_flags & (inspect.CO_VARARGS | inspect.CO_VARKEYWORDS)
+    if simple and code.co_varnames[1 : code.co_argcount] == ("current_time", "step_size"):
 
-    @functools.wraps(method)
-    def hook(self, *args, **kwargs):
-        try:
-            return method(self, *args, **kwargs)
-        except BaseException:
-            pin_before_raise(self)
-            raise
+        def hook(self, current_time, step_size):
+            try:
+                return method(self, current_time, step_size)
+            except BaseException:
+                pin_before_raise(self)
+                raise
 
-    return hook
+    else:
+
+        def hook(self, *args, **kwargs):
+            try:
+                return method(self, *args, **kwargs)
+            except BaseException:
+                pin_before_raise(self)
+                raise
+
+    return functools.wraps(method)(hook)
 
 
 def raise_if_problems(component: str, problems: Sequence[str]) -> None:

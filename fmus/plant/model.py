@@ -67,6 +67,7 @@ class PlantModel:
     uncertain: DynamicsConstants
     allocator: AllocatorTables
     actuators: ActuatorConstants
+    t_switch: float  # s: the uncertain constants act from here on (t_uncertainty, less a rounding margin)
 
 
 def build_model(p: AircraftParams) -> PlantModel:
@@ -84,7 +85,8 @@ def build_model(p: AircraftParams) -> PlantModel:
     nominal = make_dynamics_constants(p, trim.thrust, uncertain=False)
     uncertain = make_dynamics_constants(p, trim.thrust, uncertain=True)
     allocator = make_allocator(p, nominal.aero, nominal.inertia_inv, trim.deflections)
-    return PlantModel(p, trim, nominal, uncertain, allocator, make_actuator_constants(p))
+    t_switch = p.t_uncertainty - 1e-9 * max(1.0, abs(p.t_uncertainty))  # a grid time t0 + k h may fall just short
+    return PlantModel(p, trim, nominal, uncertain, allocator, make_actuator_constants(p), t_switch)
 
 
 def initial_state(model: PlantModel) -> PlantState:
@@ -97,8 +99,7 @@ def initial_state(model: PlantModel) -> PlantState:
 
 def constants_at(model: PlantModel, t: float) -> DynamicsConstants:
     """True-model constants from time ``t`` [s] on: the uncertain ones from t_uncertainty on."""
-    t_u = model.params.t_uncertainty
-    return model.uncertain if t >= t_u - 1e-9 * max(1.0, abs(t_u)) else model.nominal
+    return model.uncertain if t >= model.t_switch else model.nominal
 
 
 def rk4_step(t: float, x, h: float, d0, d_mid, d1, k: DynamicsConstants, k1=None) -> tuple[float, ...]:
