@@ -76,7 +76,6 @@ class ResultWriter:
         self._flush_every = max(1, int(flush_every))
         self._file = None
         self._int_cols = [i for i, t in enumerate(self.types) if t != "Real"]
-        self._fmt = ",".join("%d" if t != "Real" else "%r" for t in self.types) + "\n"
         # the block holds at most _MAX_BLOCK rows whatever flush_every asks: memory stays bounded
         rows = min(self._flush_every, _MAX_BLOCK) if self.path is not None else 0
         self._block = np.empty((rows, len(self.columns)))
@@ -109,7 +108,7 @@ class ResultWriter:
         """Format the rows of the block and write them; flush every ``flush_every`` rows (or when asked)."""
         nb, self._nb = self._nb, 0
         if nb:
-            self._file.write(format_rows(self._block[:nb], self._int_cols, self._fmt))
+            self._file.write(format_rows(self._block[:nb], self._int_cols))
             self._unflushed += nb
         if flush or self._unflushed >= self._flush_every:
             self._file.flush()
@@ -131,11 +130,11 @@ class ResultWriter:
         return to_structured(self._data[: self.n], self.columns, self.types)
 
 
-def format_rows(rows: np.ndarray, int_cols: Sequence[int] = (), fmt: str | None = None) -> bytes:
+def format_rows(rows: np.ndarray, int_cols: Sequence[int] = ()) -> bytes:
     """CSV lines (``\\n``-terminated, UTF-8) of ``rows``, shape (n, columns); ``int_cols`` are written as integers.
 
     Exact: every Real reads back to the same double. orjson formats finite blocks (about 1 us per row of 64
-    values); a block with NaN or Inf, or without orjson, goes through ``fmt`` (``%r``/``%d`` per column).
+    values); a block with NaN or Inf, or without orjson, is written with ``%r`` (``%d`` for ``int_cols``).
     """
     n = len(rows)
     if not n:
@@ -150,9 +149,8 @@ def format_rows(rows: np.ndarray, int_cols: Sequence[int] = (), fmt: str | None 
         else:
             text = _orjson.dumps(np.ascontiguousarray(rows), option=_orjson.OPT_SERIALIZE_NUMPY)
         return text[2:-2].replace(b"],[", b"\n") + b"\n"  # [[a,b],[c,d]] -> a,b\nc,d\n
-    if fmt is None:
-        ints = set(int_cols)
-        fmt = ",".join("%d" if c in ints else "%r" for c in range(rows.shape[1])) + "\n"
+    ints = set(int_cols)
+    fmt = ",".join("%d" if c in ints else "%r" for c in range(rows.shape[1])) + "\n"
     return "".join([fmt % tuple(line) for line in rows.tolist()]).encode("utf-8")
 
 
@@ -188,5 +186,5 @@ def read_results(path: str | Path) -> np.ndarray:
 
 
 def _is_int(text: str) -> bool:
-    """Was this written as an integer (``%d``: Integer/Boolean columns) rather than a Real (``repr``)?"""
+    """Was this written as an integer (``%d``: Integer/Boolean columns) rather than a Real (``1.0``, ``1e-7``)?"""
     return text.lstrip("-").isdigit()
