@@ -34,7 +34,7 @@ fuzz: $(STAMP)
 	COSIM_FUZZ_EXAMPLES=$${COSIM_FUZZ_EXAMPLES:-5000} $(PY) -m pytest -q -p no:cacheprovider tests/integration/test_reliability_fuzz.py tests/unit/test_core_properties.py
 
 bench: build
-	$(PY) -m benchmarks.bench
+	$(PY) -m benchmarks.bench --markdown docs/performance.md
 
 lint: $(STAMP)
 	$(PY) -m ruff check fmus orchestrator studies tests benchmarks

@@ -1,4 +1,4 @@
-"""``make bench``: models.ssp against its limits, printed as a table (issue 9; figures, not a test).
+"""``make bench``: models.ssp against its performance criteria, printed as tables (figures, not a test).
 
 The IFNTSM-ESO scenario with uncertainty (models.ssp's default), 15 s at a 1 ms communication step, on this
 machine in one run, every configuration in a fresh process (its own peak RSS), median of several runs:
@@ -15,7 +15,10 @@ machine in one run, every configuration in a fresh process (its own peak RSS), m
 
 Then how the cost grows with the step count (0.5 / 1 / 2 ms) and with the recorded variables, and whether
 memory stays flat in the run length (15 s vs 60 s, CSV only). Run: ``make bench`` or
-``.venv/bin/python -m benchmarks.bench [--runs 5] [--ssp models.ssp] [--quick]``.
+``.venv/bin/python -m benchmarks.bench [--runs 5] [--ssp models.ssp] [--quick] [--markdown docs/performance.md]``;
+``--markdown PAGE`` also rewrites the ``bench`` block of PAGE with what was printed (``benchmarks.docblock``).
+The performance criteria printed beside the ratios (``target``) are those of the speed work: ``cosim run`` at most
+1.3x the minimal fmpy loop and 0.5x libcosim, the FMI layer at most 15 % of the wall, 1.5 s for the 15 s run.
 """
 
 from __future__ import annotations
@@ -31,7 +34,28 @@ import tempfile
 import time
 from pathlib import Path
 
+from .docblock import replace_block
 from .scenario import DEFAULT_SSP, REPO, STEP, STOP_TIME
+
+# The configurations of the main table, in the order printed (tests/docs/test_performance_doc.py checks that
+# docs/performance.md's block lists the same lines)
+CONFIGURATIONS = {
+    "gs": "1  cosim run, Gauss-Seidel (CSV, every output)",
+    "jacobi": "1j cosim run, Jacobi (CSV, every output)",
+    "cli": "   cosim run, whole CLI process (GS)",
+    "cores": "2  four cores in one Python loop, no FMI",
+    "fmpy": "3  fmpy loop, preallocated ctypes, no recording",
+    "fmpy_api": "3b fmpy loop, FMU2Slave get/set API",
+    "libcosim": "4  libcosim 0.0.6 (Jacobi, C++ master)",
+}
+SECTIONS = (  # how the headings of the printed sections begin, in order
+    "# models.ssp benchmark:",
+    "## 1-4:",
+    "## 5: where the time goes",
+    "## cost vs step count",
+    "## cost vs recorded variables",
+    "## memory vs run length",
+)
 
 # ----------------------------------------------------------------------------------------- children
 
@@ -302,20 +326,17 @@ def main_table(rep: Report, ssp: Path, runs: int, stop: float, step: float, lib_
     w["libcosim"] = median([r["walls"][0] for r in lib])
     rep.out(f"## 1-4: {stop:g} s at {step * 1e3:g} ms = {n} steps, median of {runs} runs (libcosim: {lib_runs})")
     rep.out()
+    label = CONFIGURATIONS
     rows = [
-        _row("1  cosim run, Gauss-Seidel (CSV, every output)", w["gs"], n, stop, res["gs"]["rss_mb"],
-             f"{res['gs']['rows']} rows x 64 columns", res["gs"]["walls"]),
-        _row("1j cosim run, Jacobi (CSV, every output)", w["jacobi"], n, stop, res["jacobi"]["rss_mb"], "",
-             res["jacobi"]["walls"]),
-        _row("   cosim run, whole CLI process (GS)", median([c[0] for c in cli]), n, stop, max(c[1] for c in cli),
+        _row(label["gs"], w["gs"], n, stop, res["gs"]["rss_mb"], f"{res['gs']['rows']} rows x 64 columns",
+             res["gs"]["walls"]),
+        _row(label["jacobi"], w["jacobi"], n, stop, res["jacobi"]["rss_mb"], "", res["jacobi"]["walls"]),
+        _row(label["cli"], median([c[0] for c in cli]), n, stop, max(c[1] for c in cli),
              "interpreter start, imports, unpacking", [c[0] for c in cli]),
-        _row("2  four cores in one Python loop, no FMI", w["cores"], n, stop, res["cores"]["rss_mb"], "",
-             res["cores"]["walls"]),
-        _row("3  fmpy loop, preallocated ctypes, no recording", w["fmpy"], n, stop, res["fmpy"]["rss_mb"], "",
-             res["fmpy"]["walls"]),
-        _row("3b fmpy loop, FMU2Slave get/set API", w["fmpy_api"], n, stop, res["fmpy_api"]["rss_mb"], "",
-             res["fmpy_api"]["walls"]),
-        _row("4  libcosim 0.0.6 (Jacobi, C++ master)", w["libcosim"], n, stop, max(r["rss_mb"] for r in lib),
+        _row(label["cores"], w["cores"], n, stop, res["cores"]["rss_mb"], "", res["cores"]["walls"]),
+        _row(label["fmpy"], w["fmpy"], n, stop, res["fmpy"]["rss_mb"], "", res["fmpy"]["walls"]),
+        _row(label["fmpy_api"], w["fmpy_api"], n, stop, res["fmpy_api"]["rss_mb"], "", res["fmpy_api"]["walls"]),
+        _row(label["libcosim"], w["libcosim"], n, stop, max(r["rss_mb"] for r in lib),
              f"+ {median([r['load'] for r in lib]):.2f} s load", [r["walls"][0] for r in lib]),
     ]  # fmt: skip
     rep.table(["configuration", "wall [s]", "min-max [s]", "us/step", "RTF", "peak RSS [MiB]", ""], rows)
@@ -418,6 +439,9 @@ def main(argv=None) -> int:
     parser.add_argument("--runs", type=int, default=5, help="runs per configuration (median; libcosim: 3)")
     parser.add_argument("--stop-time", type=float, default=STOP_TIME)
     parser.add_argument("--quick", action="store_true", help="smoke test: 2 s, one run each")
+    parser.add_argument(
+        "--markdown", type=Path, metavar="PAGE", help="also rewrite the 'bench' block of PAGE (docs/performance.md)"
+    )
     parser.add_argument("--child", help=argparse.SUPPRESS)
     args = parser.parse_args(argv)
     if args.child:
@@ -425,6 +449,9 @@ def main(argv=None) -> int:
         return 0
     if not args.ssp.is_file():
         print(f"error: {args.ssp}: no such file; build it first (make build)", file=sys.stderr)
+        return 1
+    if args.markdown is not None and not args.markdown.is_file():
+        print(f"error: {args.markdown}: no such file (the page whose 'bench' block to rewrite)", file=sys.stderr)
         return 1
     runs, stop, lib_runs = (1, 2.0, 1) if args.quick else (args.runs, args.stop_time, min(3, args.runs))
     rep = Report()
@@ -444,6 +471,9 @@ def main(argv=None) -> int:
     memory_table(rep, ssp, stop)
     rep.out()
     rep.out(f"(benchmark took {time.perf_counter() - t0:.0f} s; load average {os.getloadavg()[0]:.2f} at the end)")
+    if args.markdown is not None:
+        replace_block(args.markdown, "bench", rep.lines)
+        print(f"wrote the 'bench' block of {args.markdown}")
     return 0
 
 

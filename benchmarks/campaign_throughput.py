@@ -4,7 +4,7 @@ Each run is the paper's 15 s scenario (IFNTSM-ESO, +30 % uncertainty from 5 s) w
 sweep, so every run is a distinct full co-simulation; the time includes starting the workers and writing the
 table, i.e. what a user waits for. Efficiency = (wall with 1 worker) / (2 x wall with 2 workers).
 
-    .venv/bin/python benchmarks/campaign_throughput.py --runs 12 [--repeat 2] [--dask] [--ssp models.ssp]
+    .venv/bin/python -m benchmarks.campaign_throughput --runs 12 [--repeat 2] [--dask] [--ssp models.ssp]
 
 Run it on an otherwise idle machine: other processes on the same cores show up as lost efficiency. ``overhead``
 is the wall time not spent in runs (wall - runs x s/run / workers): starting the workers, checking the SSP,
@@ -22,8 +22,8 @@ from pathlib import Path
 
 import numpy as np
 
-from studies.campaign import CampaignOptions, run_campaign
-from studies.campaign_spec import CampaignSpec, GridAxis
+from campaigns.run import CampaignOptions, run_campaign
+from campaigns.spec import CampaignSpec, GridAxis
 
 REPO = Path(__file__).resolve().parents[1]
 

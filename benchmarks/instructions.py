@@ -10,8 +10,9 @@ imports, unpacking, initialization). Configurations, as in ``benchmarks/bench.py
 * ``cores``: the four cores in one Python loop, no FMI (``cores_loop.py``);
 * ``fmpy``: the minimal hand-written fmpy loop (``fmpy_loop.py``, preallocated ctypes, nothing recorded).
 
-Run: ``.venv/bin/python -m benchmarks.instructions [--configs cosim,cores,fmpy] [--short 0.1] [--long 1.3]``
-(about a minute per configuration; needs valgrind). ``PYTHONHASHSEED`` is fixed so that dict layouts repeat.
+Run: ``.venv/bin/python -m benchmarks.instructions [--configs cosim,cores,fmpy] [--short 0.1] [--long 1.3]
+[--markdown docs/performance.md]`` (about a minute per configuration; needs valgrind); ``--markdown PAGE`` also
+rewrites the ``instructions`` block of PAGE. ``PYTHONHASHSEED`` is fixed so that dict layouts repeat.
 """
 
 from __future__ import annotations
@@ -25,6 +26,7 @@ import sys
 import tempfile
 from pathlib import Path
 
+from .docblock import replace_block
 from .scenario import DEFAULT_SSP, REPO, STEP
 
 CONFIGS = ("cosim", "cores", "fmpy")
@@ -73,6 +75,7 @@ def main(argv=None) -> int:
     parser.add_argument("--ssp", type=Path, default=DEFAULT_SSP)
     parser.add_argument("--short", type=float, default=0.1, help="stop time of the short run [s]")
     parser.add_argument("--long", type=float, default=1.3, help="stop time of the long run [s]")
+    parser.add_argument("--markdown", type=Path, metavar="PAGE", help="also rewrite the 'instructions' block of PAGE")
     parser.add_argument("--child", help=argparse.SUPPRESS)
     args = parser.parse_args(argv)
     if args.child:
@@ -88,11 +91,19 @@ def main(argv=None) -> int:
     if not args.ssp.is_file():
         print(f"error: {args.ssp}: no such file; build it first (make build)", file=sys.stderr)
         return 1
+    if args.markdown is not None and not args.markdown.is_file():
+        print(f"error: {args.markdown}: no such file (the page whose 'instructions' block to rewrite)", file=sys.stderr)
+        return 1
     steps = round(args.long / STEP) - round(args.short / STEP)
-    print(f"instructions per step, {args.short:g} s -> {args.long:g} s ({steps} steps at {STEP * 1e3:g} ms)")
+    lines = [f"instructions per step, {args.short:g} s -> {args.long:g} s ({steps} steps at {STEP * 1e3:g} ms)"]
+    print(lines[0])
     for config in configs:
         per_step = (count(config, args.ssp, args.long) - count(config, args.ssp, args.short)) / steps
-        print(f"{config:6s} {per_step / 1e3:8.1f} k", flush=True)
+        lines.append(f"{config:6s} {per_step / 1e3:8.1f} k")
+        print(lines[-1], flush=True)
+    if args.markdown is not None:
+        replace_block(args.markdown, "instructions", lines)
+        print(f"wrote the 'instructions' block of {args.markdown}")
     return 0
 
 

@@ -1,6 +1,6 @@
 """libcosim (libcosimpy, an independent C++ SSP master) running models.ssp: the same FMUs, another master.
 
-libcosim steps fixed-step Jacobi (``/work/shared/fmi-notes.md``), so its trajectory is compared with
+libcosim steps fixed-step Jacobi (``docs/fmi-notes.md``), so its trajectory is compared with
 ``cosim run --algorithm jacobi``. Loading (``from_ssp_file``: unpacking, instantiation) and stepping
 (``simulate_until``) are timed separately. Run: ``.venv/bin/python -m benchmarks.libcosim_run``.
 """

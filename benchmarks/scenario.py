@@ -14,7 +14,7 @@ from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[1]
 DEFAULT_SSP = REPO / "models.ssp"
-STOP_TIME = 15.0  # s, the scenario of issue 9
+STOP_TIME = 15.0  # s, the paper's scenario run (pulses 2-8 s, uncertainty from 5 s) and 7 s after
 STEP = 1e-3  # s
 
 # The Gauss-Seidel order the orchestrator derives for models.ssp (benchmarks check it, see ``stepping_order``):

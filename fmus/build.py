@@ -3,13 +3,19 @@
 Each FMU is built in its own process (pythonfmu imports the slave script, and Python's module cache is shared by
 everything in a process). The core package of each FMU is staged under a name unique to that FMU
 (``ifntsm_plant``, ...) so that several of our FMUs, or ours and someone else's, can live in one host process
-without picking up each other's modules (``/work/shared/fmi-notes.md``: one module cache for every FMU).
+without picking up each other's modules (``docs/fmi-notes.md``: one module cache for every FMU).
+
+An FMU carries exactly the modules its :class:`FmuSpec` lists: its core modules from ``fmus/<folder>/`` and the
+shared ones from ``fmus/`` (``fmi_support.py``, ``kinematics.py``), all inside its own package, plus its slave
+script. Nothing else in the folder ships (``tests/fmu/test_bundle.py`` checks the list is exactly what the
+slave imports).
 
 After pythonfmu writes the FMU, :func:`postprocess_model_description` adds what pythonfmu leaves out and
 ``fmpy validate`` asks for: units with ``<UnitDefinitions>``, a description on every variable, ``discrete``
 variability for Integer/Boolean signals, real output ``dependencies`` and ``<InitialUnknowns>``.
 
-Command line::
+A library: the ``cosim build`` and ``cosim export`` subcommands are in :mod:`fmus.cli`. Its own command line,
+which :func:`build_fmus` also uses to build each FMU in a fresh process::
 
     python -m fmus.build --dest build/fmus            # all four FMUs, in parallel processes
     python -m fmus.build --dest build/fmus plant      # one of them
@@ -35,6 +41,7 @@ from pathlib import Path
 from xml.etree import ElementTree as ET
 
 from fmus.elfpatch import disable_pythonfmu_exit_hook
+from orchestrator import CosimError
 
 HERE = Path(__file__).resolve().parent
 REPO = HERE.parent
@@ -42,18 +49,61 @@ REPO = HERE.parent
 
 @dataclass(frozen=True)
 class FmuSpec:
-    """Where an FMU's sources live and what it is called."""
+    """Where an FMU's sources live, what it is called and which modules it carries.
 
-    folder: str  # folder under fmus/ with the core modules and slave.py
-    package: str  # unique name of the bundled core package
-    model_identifier: str  # slave class name = FMU file name
+    Attributes
+    ----------
+    folder : str
+        Folder under ``fmus/`` with the core modules and ``slave.py``.
+    package : str
+        Unique name of the bundled core package (``resources/<package>/`` in the FMU).
+    model_identifier : str
+        Slave class name = FMU file name.
+    modules : tuple of str
+        The core modules of ``fmus/<folder>/`` the FMU runs (``slave.py`` is staged separately).
+    shared : tuple of str
+        Modules of ``fmus/`` itself bundled into the same package (FMI-free helpers used by several FMUs).
+    """
+
+    folder: str
+    package: str
+    model_identifier: str
+    modules: tuple[str, ...]
+    shared: tuple[str, ...] = ("fmi_support.py",)
 
 
 FMUS: dict[str, FmuSpec] = {
-    "plant": FmuSpec("plant", "ifntsm_plant", "BwbAircraft"),
-    "controller": FmuSpec("controller", "ifntsm_controller", "IfntsmController"),
-    "eso": FmuSpec("eso", "ifntsm_eso", "NonlinearEso"),
-    "command": FmuSpec("command", "ifntsm_command", "AttitudeCommand"),
+    "plant": FmuSpec(
+        "plant",
+        "ifntsm_plant",
+        "BwbAircraft",
+        (
+            "__init__.py",
+            "actuators.py",
+            "aero.py",
+            "allocation.py",
+            "atmosphere.py",
+            "dynamics.py",
+            "model.py",
+            "params.py",
+            "trim.py",
+        ),
+        ("fmi_support.py", "kinematics.py"),
+    ),
+    "controller": FmuSpec(
+        "controller",
+        "ifntsm_controller",
+        "IfntsmController",
+        ("__init__.py", "law.py", "params.py", "surfaces.py"),
+        ("fmi_support.py", "kinematics.py"),
+    ),
+    "eso": FmuSpec("eso", "ifntsm_eso", "NonlinearEso", ("__init__.py", "observer.py", "params.py")),
+    "command": FmuSpec(
+        "command",
+        "ifntsm_command",
+        "AttitudeCommand",
+        ("__init__.py", "generator.py", "params.py", "prefilter.py", "signals.py"),
+    ),
 }
 
 # FMI unit name -> SI base-unit exponents (kg, m, s, A, K, mol, cd, rad), for <UnitDefinitions>.
@@ -82,27 +132,37 @@ UNITS: dict[str, dict[str, int]] = {
 }
 
 
-class BuildError(RuntimeError):
-    """An FMU could not be built or its modelDescription is not valid."""
+class BuildError(CosimError, RuntimeError):
+    """An FMU could not be built or its modelDescription is not valid (the ``cosim`` CLI: one line, exit 1)."""
 
 
 # --------------------------------------------------------------------------------------------- staging
 
 
+def bundled_sources(spec: FmuSpec) -> dict[str, Path]:
+    """Archive name under ``resources/`` -> source file, for every Python file the FMU of ``spec`` carries.
+
+    A shared module replaces the FMU folder's file of the same name (in the repository that file only
+    re-exports ``fmus/<name>``, so the core imports it relatively in both places).
+    """
+    overlap = set(spec.modules) & set(spec.shared)
+    if overlap:
+        raise BuildError(f"{spec.folder}: {sorted(overlap)} listed both as core and as shared modules")
+    files = {f"{spec.package}/{m}": HERE / spec.folder / m for m in spec.modules}
+    files.update({f"{spec.package}/{m}": HERE / m for m in spec.shared})
+    files[f"{spec.package}_slave.py"] = HERE / spec.folder / "slave.py"
+    missing = [str(p.relative_to(REPO)) for p in files.values() if not p.is_file()]
+    if missing:
+        raise BuildError(f"{spec.folder}: FmuSpec lists missing files {missing}; fix FMUS in fmus/build.py")
+    return files
+
+
 def stage_sources(spec: FmuSpec, stage: Path) -> Path:
-    """Copy the FMU's core modules into ``stage/<package>/`` and its slave into ``stage/<package>_slave.py``."""
-    src = HERE / spec.folder
-    pkg = stage / spec.package
-    pkg.mkdir(parents=True)
-    for f in sorted(src.glob("*.py")):
-        if f.name != "slave.py":
-            shutil.copy2(f, pkg / f.name)
-    if not (pkg / "__init__.py").exists():
-        (pkg / "__init__.py").write_text("")
-    shutil.copy2(HERE / "fmi_support.py", pkg / "fmi_support.py")
-    script = stage / f"{spec.package}_slave.py"
-    shutil.copy2(src / "slave.py", script)
-    return script
+    """Copy what ``spec`` lists into ``stage/<package>/`` and the slave into ``stage/<package>_slave.py``."""
+    (stage / spec.package).mkdir(parents=True)
+    for name, source in bundled_sources(spec).items():
+        shutil.copy2(source, stage / name)
+    return stage / f"{spec.package}_slave.py"
 
 
 def load_slave_class(script: Path):

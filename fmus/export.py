@@ -6,13 +6,12 @@ imports at run time, found by reading that code) and ``README.txt`` (the host re
 ``docs/other-tools.md`` in short).
 
 The FMUs come from ``--fmus FOLDER`` when given; otherwise from ``build/fmus``, rebuilt first (with
-:func:`fmus.build.build_fmus`) when an FMU is missing or older than one of its sources. Registered as a ``cosim``
-subcommand through the ``cosim.commands`` entry point (:func:`register`).
+:func:`fmus.build.build_fmus`) when an FMU is missing or older than one of its sources. A library: the
+``cosim export`` subcommand that calls :func:`export_fmus` is in :mod:`fmus.cli`.
 """
 
 from __future__ import annotations
 
-import argparse
 import ast
 import importlib.metadata
 import platform
@@ -23,20 +22,16 @@ from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
 
-from fmus.build import FMUS, HERE, REPO, SSP_SOURCE, BuildError, FmuSpec, build_fmus, pack_ssp
+from fmus.build import FMUS, REPO, SSP_SOURCE, BuildError, FmuSpec, build_fmus, bundled_sources, pack_ssp
+from orchestrator import CosimError
 
 DEFAULT_BUILD = REPO / "build" / "fmus"
 PROJECT = "ifntsm-cosim"  # the distribution whose declared dependency ranges requirements.txt reuses
 DOC = "docs/other-tools.md"
 
-EXAMPLE = """example:
-  cosim export dist/fmus                    # build/fmus (rebuilt if older than the sources)
-  cosim export dist/fmus --fmus build/fmus  # exactly these FMUs, no build
-"""
 
-
-class ExportError(Exception):
-    """The export cannot be done; the message names the file and what to do."""
+class ExportError(CosimError):
+    """The export cannot be done; the message names the file and what to do (the CLI: one line, exit 1)."""
 
 
 @dataclass(frozen=True)
@@ -55,9 +50,9 @@ class Export:
 
 
 def fmu_sources(spec: FmuSpec) -> list[Path]:
-    """Every file whose content goes into (or shapes) the FMU of ``spec``."""
-    shared = [HERE / "fmi_support.py", HERE / "build.py", HERE / "elfpatch.py"]
-    return sorted((HERE / spec.folder).glob("*.py")) + shared
+    """Every file whose content goes into (or shapes) the FMU of ``spec``: what it bundles and the builder."""
+    builder = Path(__file__).resolve().parent
+    return sorted(set(bundled_sources(spec).values())) + [builder / "build.py", builder / "elfpatch.py"]
 
 
 def stale_fmus(build_dir: Path, names: Iterable[str] = tuple(FMUS)) -> list[str]:
@@ -100,13 +95,13 @@ def locate_fmus(
 # ------------------------------------------------------------------------------------ runtime imports
 
 
-def _module_name(entry: str) -> str:
+def module_name(entry: str) -> str:
     """``resources/pkg/mod.py`` -> ``pkg.mod``; ``resources/pkg/__init__.py`` -> ``pkg``."""
     parts = entry[len("resources/") : -len(".py")].split("/")
     return ".".join(parts[:-1] if parts[-1] == "__init__" else parts)
 
 
-def _imported_names(tree: ast.AST, module: str, is_package: bool) -> set[str]:
+def imported_names(tree: ast.AST, module: str, is_package: bool) -> set[str]:
     """Absolute names of every module an AST imports (anywhere, also inside functions)."""
     package = module if is_package else module.rpartition(".")[0]
     names: set[str] = set()
@@ -131,7 +126,7 @@ def runtime_imports(fmu: Path) -> set[str]:
     """
     with zipfile.ZipFile(fmu) as zf:
         entries = [n for n in zf.namelist() if n.startswith("resources/") and n.endswith(".py")]
-        sources = {_module_name(n): (zf.read(n), n.endswith("__init__.py")) for n in entries}
+        sources = {module_name(n): (zf.read(n), n.endswith("__init__.py")) for n in entries}
         entry = zf.read("resources/slavemodule.txt").decode().strip()
     bundled_tops = {m.split(".")[0] for m in sources}
     external: set[str] = set()
@@ -143,7 +138,7 @@ def runtime_imports(fmu: Path) -> set[str]:
             continue
         seen.add(module)
         text, is_package = sources[module]
-        for name in _imported_names(ast.parse(text), module, is_package):
+        for name in imported_names(ast.parse(text), module, is_package):
             parts = name.split(".")
             if parts[0] not in bundled_tops:
                 external.add(parts[0])
@@ -276,47 +271,3 @@ def export_fmus(
     readme = dest / "README.txt"
     readme.write_text(README.format(doc=DOC))
     return Export(dest, copied, ssp, requirements, readme, rebuilt)
-
-
-# ---------------------------------------------------------------------------------------------- CLI
-
-
-def cmd_export(args: argparse.Namespace) -> int:
-    """``cosim export``: exit 0 on success; an :class:`ExportError` becomes ``error: ...`` and exit 1."""
-    from orchestrator.errors import CosimError
-
-    say = (lambda _msg: None) if args.quiet else print
-    try:
-        result = export_fmus(args.dest, args.fmus, rebuild=args.rebuild, say=say)
-    except ExportError as exc:
-        raise CosimError(str(exc)) from None
-    say(
-        f"ok: exported {len(result.fmus)} FMUs, models.ssp, requirements.txt and README.txt to {result.dest}"
-        + (" (FMUs rebuilt)" if result.rebuilt else "")
-    )
-    return 0
-
-
-def register(sub, common: argparse.ArgumentParser) -> None:
-    """Add ``export`` to the ``cosim`` subcommands (entry point group ``cosim.commands``)."""
-    from orchestrator.cli import add_subcommand
-
-    p = add_subcommand(
-        sub,
-        "export",
-        common,
-        cmd_export,
-        "write the FMUs and models.ssp for other tools",
-        "Copy the four FMUs, pack models.ssp from them, and write requirements.txt (what the FMUs import at run "
-        "time) and README.txt (how to host them) into DIR.",
-        EXAMPLE,
-    )
-    p.add_argument("dest", type=Path, metavar="DIR", help="folder to write into (created if missing)")
-    source = p.add_mutually_exclusive_group()
-    source.add_argument(
-        "--fmus",
-        type=Path,
-        metavar="FOLDER",
-        help="take the FMUs from this folder as they are (default: build/fmus, rebuilt when stale)",
-    )
-    source.add_argument("--rebuild", action="store_true", help="rebuild build/fmus even when it looks fresh")

@@ -6,6 +6,10 @@ imports only the standard library and pythonfmu's own runtime, which pythonfmu e
 A slave declares its interface once, as a list of :class:`Var`. :func:`register_variables` turns that list into
 pythonfmu variables, and the builder (``fmus.build``) reads the same list to write units, descriptions,
 variabilities and dependencies into the modelDescription, so the two can never drift apart.
+
+:class:`SlaveBase` holds what every slave of the project does the same way: parameters initialised from the
+parameter dataclass's defaults, inputs and outputs at 0, variables registered, parameters checked (every
+problem logged and raised at once) and the FMU state extended with the core's hidden state.
 """
 
 from __future__ import annotations
@@ -18,7 +22,7 @@ import operator
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 
-from pythonfmu import Boolean, Fmi2Causality, Fmi2Variability, Integer, Real
+from pythonfmu import Boolean, Fmi2Causality, Fmi2Slave, Fmi2Variability, Integer, Real
 from pythonfmu.enums import Fmi2Status
 
 _TYPES = {float: Real, int: Integer, bool: Boolean}
@@ -266,3 +270,87 @@ def raise_if_problems(component: str, problems: Sequence[str]) -> None:
     """
     if problems:
         raise ParameterError(f"{component}: invalid parameters: " + "; ".join(problems))
+
+
+class SlaveBase(FastRealAccess, Fmi2Slave):
+    """Base of the project's pythonfmu slaves: variables, parameter checks and FMU state in one place.
+
+    A subclass sets the class attributes below and keeps only what is its own: the core calls in the FMI hooks,
+    writing the outputs, and (through :meth:`hidden_state` / :meth:`restore_hidden_state`) the state of its core
+    that no FMU variable holds.
+
+    Attributes
+    ----------
+    COMPONENT : str
+        Prefix of every log and error message (``"controller"``, ...).
+    PARAMS : type
+        Frozen parameter dataclass; one FMU parameter per field, its default the start value.
+    VARIABLES : list of Var
+        The whole interface (parameters, inputs, outputs); inputs and outputs start at 0.
+    HIDDEN_KEYS : tuple of str
+        Keys :meth:`hidden_state` adds to pythonfmu's FMU state (a dict of the variables).
+    """
+
+    COMPONENT: str = ""
+    PARAMS: type
+    VARIABLES: list[Var] = []
+    HIDDEN_KEYS: tuple[str, ...] = ()
+
+    def __init__(self, **kwargs):
+        super().__init__(**kwargs)
+        defaults = self.PARAMS()
+        for f in dataclasses.fields(self.PARAMS):
+            setattr(self, f.name, getattr(defaults, f.name))
+        for v in self.VARIABLES:
+            if v.causality != "parameter":
+                setattr(self, v.name, 0.0)
+        register_variables(self, self.VARIABLES)
+        self._t0 = 0.0
+
+    def setup_experiment(self, start_time, stop_time=None, tolerance=None):
+        self._t0 = float(start_time)
+
+    @staticmethod
+    def check_params(params) -> list[str]:
+        """Every problem with ``params``, one message each (override with the core's ``check_params``)."""
+        return []
+
+    def log_parameter_problems(self, problems: Sequence[str]) -> None:
+        """Report invalid parameters through the FMI logger (one line; a subclass may log one per problem)."""
+        log_error(self, f"{self.COMPONENT}: invalid parameters: " + "; ".join(problems))
+
+    def current_params(self):
+        """The parameter dataclass of the slave's current values (see :func:`params_from_slave`)."""
+        return params_from_slave(self, self.PARAMS)
+
+    def checked_params(self):
+        """:meth:`current_params`, after logging and raising :class:`ParameterError` for every problem.
+
+        Call it only from a hook decorated with :func:`guard_hook` (``exit_initialization_mode``).
+        """
+        params = self.current_params()
+        problems = self.check_params(params)
+        if problems:
+            self.log_parameter_problems(problems)
+        raise_if_problems(self.COMPONENT, problems)
+        return params
+
+    def hidden_state(self) -> dict:
+        """The core's state that no variable holds, as JSON-friendly values under :attr:`HIDDEN_KEYS`."""
+        return {}
+
+    def restore_hidden_state(self, hidden: dict) -> None:
+        """Called after the variables are restored, with :attr:`HIDDEN_KEYS` -> saved value (None if absent)."""
+
+    @guard_hook
+    def _get_fmu_state(self):
+        state = super()._get_fmu_state()
+        state.update(self.hidden_state())
+        return state
+
+    @guard_hook
+    def _set_fmu_state(self, state):
+        state = dict(state)
+        hidden = {key: state.pop(key, None) for key in self.HIDDEN_KEYS}
+        super()._set_fmu_state(state)
+        self.restore_hidden_state(hidden)

@@ -14,8 +14,11 @@ Python API::
 Layers: :mod:`~orchestrator.archive` and :mod:`~orchestrator.xmlsafe` (safe unpacking and parsing),
 :mod:`~orchestrator.ssp` (SSD/SSV/SSM reader), :mod:`~orchestrator.fmi` (FMUs and instances),
 :mod:`~orchestrator.system`, :mod:`~orchestrator.check`, :mod:`~orchestrator.params` (the flattened, validated
-system), :mod:`~orchestrator.order` and :mod:`~orchestrator.master` (algorithms), :mod:`~orchestrator.results`,
-:mod:`~orchestrator.cli`.
+system), :mod:`~orchestrator.stepping` (time grid, signal guard), :mod:`~orchestrator.order` and
+:mod:`~orchestrator.master` (algorithms), :mod:`~orchestrator.results`; one FMU on its own:
+:mod:`~orchestrator.tables` (inputs), :mod:`~orchestrator.runstate` and :mod:`~orchestrator.runner` (the
+runner), :mod:`~orchestrator.testing` (the pytest harness); :mod:`~orchestrator.reference` (FMU reference
+pages). On top, the Face: the :mod:`~orchestrator.cli` package (``cosim``), which no library module imports.
 """
 
 from __future__ import annotations
@@ -24,10 +27,20 @@ from collections.abc import Mapping, Sequence
 from pathlib import Path
 
 from .archive import ArchiveLimits
-from .errors import CosimError, InterruptedRun, SimulationError, SspError, StepTimeoutError, ValidationError
-from .loader import load_ssp
+from .errors import (
+    CosimError,
+    InterruptedRun,
+    SimulationError,
+    SspError,
+    StepTimeoutError,
+    UsageError,
+    ValidationError,
+)
+from .loader import load_ssp, parameter_layers
 from .master import RunInfo, RunOptions, Simulation
+from .params import parse_assignment, split_assignment
 from .results import read_results
+from .stepping import Grid, make_grid
 from .system import System
 
 __version__ = "0.1.0"
@@ -35,6 +48,7 @@ __version__ = "0.1.0"
 __all__ = [
     "ArchiveLimits",
     "CosimError",
+    "Grid",
     "InterruptedRun",
     "RunInfo",
     "RunOptions",
@@ -43,10 +57,15 @@ __all__ = [
     "SspError",
     "StepTimeoutError",
     "System",
+    "UsageError",
     "ValidationError",
     "load_ssp",
+    "make_grid",
+    "parameter_layers",
+    "parse_assignment",
     "read_results",
     "simulate_ssp",
+    "split_assignment",
 ]
 
 

@@ -18,6 +18,15 @@ class SspError(CosimError, ValueError):
     """The SSP (archive, SSD, SSV, SSM) or an FMU file cannot be read, or asks for something unsupported."""
 
 
+class UsageError(CosimError, ValueError):
+    """A value typed by the user is malformed (e.g. ``--param k`` without ``=VALUE``); the message names the option.
+
+    A :class:`ValueError` too, so that :func:`orchestrator.cli.types.from_parser` turns it into an argparse
+    usage error (exit 2) where an option is checked while parsing; raised later, the CLI reports it as any
+    :class:`CosimError` (exit 1).
+    """
+
+
 class ValidationError(CosimError):
     """The system is inconsistent; :attr:`problems` lists every problem found, each naming its location.
 

@@ -37,13 +37,14 @@ C_TYPES = {
     "Boolean": ctypes.c_int,
     "Enumeration": ctypes.c_int,
 }
-_GET = {
+# the FMI 2.0 function that reads (writes) a variable of each type: Enumeration goes through the Integer calls
+FMI_GET = {
     "Real": "fmi2GetReal",
     "Integer": "fmi2GetInteger",
     "Boolean": "fmi2GetBoolean",
     "Enumeration": "fmi2GetInteger",
 }
-_SET = {
+FMI_SET = {
     "Real": "fmi2SetReal",
     "Integer": "fmi2SetInteger",
     "Boolean": "fmi2SetBoolean",
@@ -206,7 +207,7 @@ _ABANDONED: list = []  # instances that returned fmi2Fatal: never freed (see Fmu
 def _dispatch(env, instance_name, status, category, message) -> None:
     inst = _LIVE.get(env or 0)
     if inst is not None:
-        inst._on_log(status, message)
+        inst.on_log(status, message)
     elif 0 <= status < len(_LEVEL):
         name = instance_name.decode("utf-8", "replace") if instance_name else "?"
         LOG.log(_LEVEL[status], "[%s] %s", name, _one_line((message or b"").decode("utf-8", "replace")))
@@ -268,7 +269,11 @@ class FmuInstance:
         addLoggerProxy(ctypes.byref(cb))
         return cb
 
-    def _on_log(self, status: int, message: bytes | None) -> None:
+    def on_log(self, status: int, message: bytes | None) -> None:
+        """One message of the FMU (fmi2CallbackLogger): logged, and kept as :attr:`last_message`.
+
+        A hook: a subclass that keeps the messages too (:class:`orchestrator.runstate.LoggingInstance`) extends it.
+        """
         text = _one_line(message.decode("utf-8", "replace")) if message else ""
         # pythonfmu follows an FMU's own error message with a generic "Fatal py exception encountered" line:
         # keep the FMU's reason for the error the user sees.
@@ -329,7 +334,7 @@ class FmuInstance:
             call = "fmi2SetString"
         else:
             arr = (C_TYPES[type_] * n)(*values)
-            call = _SET[type_]
+            call = FMI_SET[type_]
         self.check(call, self.raw[call](self.fmu.component, vr_arr, n, arr), time)
 
     def get_values(self, type_: str, vrs: list[int], time: float | None) -> list:
@@ -342,7 +347,7 @@ class FmuInstance:
             self.check("fmi2GetString", self.raw["fmi2GetString"](self.fmu.component, vr_arr, n, arr), time)
             return [(s or b"").decode("utf-8", "replace") for s in arr]
         arr = (C_TYPES[type_] * n)()
-        self.check(_GET[type_], self.raw[_GET[type_]](self.fmu.component, vr_arr, n, arr), time)
+        self.check(FMI_GET[type_], self.raw[FMI_GET[type_]](self.fmu.component, vr_arr, n, arr), time)
         return [bool(x) for x in arr] if type_ == "Boolean" else list(arr)
 
     def terminate(self) -> None:

@@ -19,7 +19,6 @@ import ctypes
 import logging
 import math
 import os
-import signal
 import threading
 import time as _time
 from collections.abc import Callable, Mapping, Sequence
@@ -34,6 +33,7 @@ from .fmi import FmuInstance
 from .loader import parameter_layers
 from .plan import Plan, Unit, build_plan, select_variables
 from .results import ResultWriter
+from .stepping import Grid, SignalGuard, make_grid
 from .system import System
 
 LOG = logging.getLogger("orchestrator")
@@ -43,7 +43,6 @@ ALGORITHMS = {
     "gs": "gauss-seidel",
     "jacobi": "jacobi",
 }
-_GRID_RTOL = 1e-9  # a step "divides" an interval when n*h matches it to 1e-9 relative
 _HANG_GRACE = 2.0  # s a timed-out run gets to unwind before the watchdog decides the FMU cannot be interrupted
 
 
@@ -121,80 +120,6 @@ class RunInfo:
     @property
     def real_time_factor(self) -> float:
         return self.simulated_time / self.wall_time if self.wall_time > 0 else float("inf")
-
-
-@dataclass(frozen=True)
-class Grid:
-    t0: float
-    h: float
-    n_steps: int
-    every: int  # steps between result rows
-    stop: float
-
-    @property
-    def n_rows(self) -> int:
-        return 1 + self.n_steps // self.every + (1 if self.n_steps % self.every else 0)
-
-
-def make_grid(start: float, stop: float, step: float, interval: float | None) -> Grid:
-    """Check the time grid and return it; CosimError with the reason otherwise."""
-    for name, value in (
-        ("start time", start),
-        ("stop time", stop),
-        ("step", step),
-        ("output interval", interval),
-    ):
-        if value is not None and not math.isfinite(value):
-            raise CosimError(f"{name} {value} is not a finite number")
-    if not step > 0.0:
-        raise CosimError(f"step {step:g} s must be > 0")
-    if not stop > start:
-        raise CosimError(f"stop time {stop:g} s must be after start time {start:g} s")
-    span = stop - start
-    n = round(span / step)
-    if n < 1 or abs(n * step - span) > _GRID_RTOL * span:
-        raise CosimError(
-            f"step {step:g} s does not divide the interval [{start:g}, {stop:g}] s "
-            f"({span / step:.6g} steps); choose a step that gives a whole number of steps"
-        )
-    every = 1
-    if interval is not None:
-        every = round(interval / step)
-        if every < 1 or abs(every * step - interval) > _GRID_RTOL * interval:
-            raise CosimError(f"output interval {interval:g} s is not a multiple of the step {step:g} s")
-    return Grid(start, step, n, every, stop)
-
-
-# ------------------------------------------------------------------------------------------ signals
-
-
-class _SignalGuard:
-    """While active, SIGINT/SIGTERM only set :attr:`signum`; the loop stops cleanly at the next step.
-
-    A handler that raised inside the FMU's own Python code (pythonfmu runs in this interpreter) would turn the
-    interrupt into an fmi2Fatal of whichever FMU was running. A second signal raises at once.
-    """
-
-    def __init__(self, enabled: bool | None):
-        self.enabled = threading.current_thread() is threading.main_thread() if enabled is None else enabled
-        self.signum: int | None = None
-        self._old: dict[int, object] = {}
-
-    def _handler(self, signum, frame) -> None:
-        if self.signum is not None:
-            raise InterruptedRun(signum)
-        self.signum = signum
-
-    def __enter__(self) -> _SignalGuard:
-        if self.enabled and threading.current_thread() is threading.main_thread():
-            for sig in (signal.SIGINT, signal.SIGTERM):
-                self._old[sig] = signal.signal(sig, self._handler)
-        return self
-
-    def __exit__(self, *exc) -> None:
-        for sig, old in self._old.items():
-            signal.signal(sig, old)
-        self._old.clear()
 
 
 # ------------------------------------------------------------------------------------- step time limit
@@ -473,7 +398,7 @@ class Simulation:
         watchdog = _StepWatchdog(limit, grid, self.system, writer, opts.output) if limit else None
         wall0 = _time.perf_counter()
         ok = False
-        with _SignalGuard(opts.handle_signals) as guard:
+        with SignalGuard(opts.handle_signals) as guard:
             try:
                 instances = self._start_instances()
                 plan = build_plan(self.system, instances, record, opts.check_finite)

@@ -16,10 +16,11 @@ caller must match (a typo is an error). Values are type-checked and range-checke
 from __future__ import annotations
 
 import math
+import re
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass
 
-from .errors import CosimError
+from .errors import UsageError
 from .fmi import Variable
 from .ssp import ParameterBinding, ParameterValue
 from .units import Unit, UnitError, conversion
@@ -27,6 +28,7 @@ from .units import Unit, UnitError, conversion
 TEXT = "text"  # a value typed on the command line, parsed by the target variable's type
 _TRUE = {"true", "1", "yes", "on"}
 _FALSE = {"false", "0", "no", "off"}
+NAME_PATTERN = re.compile(r"[A-Za-z_][\w.\[\]]*")  # a flat variable name as typed in NAME=VALUE
 
 
 @dataclass(frozen=True)
@@ -48,12 +50,47 @@ class Layer:
     strict: bool
 
 
-def parse_assignment(text: str) -> ParameterValue:
-    """``"comp.var=value"`` (CLI ``--param``) as an untyped value."""
+def split_assignment(
+    text: str, option: str, *, example: str = "NAME=VALUE", allow_empty: bool = True
+) -> tuple[str, str]:
+    """``"NAME=VALUE"`` as typed after an option, split at the first ``=``: ``(name, value)``, both stripped.
+
+    The one rule of every subcommand (``--param``, ``--input``, a campaign's ``--grid``, ...).
+
+    Parameters
+    ----------
+    text : str
+        What the user typed, e.g. ``"controller.sigma = 0.1"``.
+    option : str
+        The option, for the message (``"--param"``).
+    example : str
+        What was expected, for the message (``"COMPONENT.VARIABLE=VALUE"``).
+    allow_empty : bool
+        Accept an empty value (``"a.b="``: an empty String parameter). True for ``--param``/``--input``, whose
+        value is typed by the target variable later; campaigns, whose value is a list of numbers, say False.
+
+    Returns
+    -------
+    (str, str)
+        The name, matching :data:`NAME_PATTERN` (a letter or ``_``, then letters, digits, ``_``, ``.``, ``[``,
+        ``]``: ``controller.sigma``, ``x[1]``), and the value after the first ``=`` (which may hold ``=``).
+
+    Raises
+    ------
+    UsageError
+        ``"{option} '{text}': expected {example}"``, for a missing ``=``, a bad name or a refused empty value.
+    """
     name, sep, value = text.partition("=")
-    if not sep or not name.strip():
-        raise CosimError(f"--param '{text}': expected COMPONENT.VARIABLE=VALUE")
-    return ParameterValue(name.strip(), TEXT, value.strip(), None, "--param")
+    name, value = name.strip(), value.strip()
+    if not sep or NAME_PATTERN.fullmatch(name) is None or not (value or allow_empty):
+        raise UsageError(f"{option} '{text}': expected {example}")
+    return name, value
+
+
+def parse_assignment(text: str) -> ParameterValue:
+    """``"comp.var=value"`` (CLI ``--param``) as an untyped value; :class:`UsageError` when malformed."""
+    name, value = split_assignment(text, "--param", example="COMPONENT.VARIABLE=VALUE")
+    return ParameterValue(name, TEXT, value, None, "--param")
 
 
 def python_values(params: Mapping[str, object] | None, origin: str = "params") -> list[ParameterValue]:

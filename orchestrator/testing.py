@@ -18,7 +18,7 @@ In pytest, the ``fmu_harness`` fixture opens harnesses that are closed at teardo
 
 The fixture is registered for every pytest run by this package's ``pytest11`` entry point (``cosim``); without
 the installed package, ``pytest -p orchestrator.testing`` or ``pytest_plugins = ["orchestrator.testing"]`` in a
-conftest loads it. The harness is :class:`orchestrator.simulate.FmuRunner` (time grid, input and state
+conftest loads it. The harness is :class:`orchestrator.runner.FmuRunner` (time grid, input and state
 semantics are documented there and in ``docs/testing-fmus.md``); on top of it an exception leaving a ``with``
 block carries the FMU's last log messages as a note. This module is imported by every pytest run when the
 package is installed: it imports nothing heavier than the orchestrator (numpy, fmpy), no matplotlib.
@@ -32,7 +32,9 @@ from pathlib import Path
 
 import numpy as np
 
-from .simulate import INTERPOLATIONS, FmuRunner, FmuState, read_table
+from .runner import FmuRunner
+from .runstate import FmuState
+from .tables import INTERPOLATIONS, read_table
 
 try:  # the harness works without pytest; only the fixture needs it
     import pytest
@@ -52,7 +54,7 @@ __all__ = [
 class FmuHarness(FmuRunner):
     """An FMU under test: extracted, instantiated, always freed at the end of its ``with`` block.
 
-    See :class:`orchestrator.simulate.FmuRunner` for the parameters and methods (``simulate``, ``run``,
+    See :class:`orchestrator.runner.FmuRunner` for the parameters and methods (``simulate``, ``run``,
     ``initialize``, ``set``, ``get``, ``step``, ``get_state``/``set_state``, ``serialize_state``, ``messages``).
     """
 

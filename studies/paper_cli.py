@@ -1,4 +1,4 @@
-"""``cosim scenario``, ``cosim reproduce`` and ``cosim build``: the paper's subcommands of the ``cosim`` CLI.
+"""``cosim scenario`` and ``cosim reproduce``: the paper's subcommands of the ``cosim`` CLI.
 
 Registered through the entry-point group ``cosim.commands`` (``paper = "studies.paper_cli:register"``): the
 orchestrator calls :func:`register` with its subparsers and the common options (``--debug``, ``-q``, ``-v``).
@@ -10,14 +10,13 @@ from __future__ import annotations
 
 import argparse
 import math
-import os
 import shlex
-import sys
 import time
 from pathlib import Path
 
-from orchestrator import CosimError, SimulationError, SspError
+from orchestrator import SimulationError, SspError
 from orchestrator.cli import add_subcommand
+from orchestrator.cli.types import assignment, positive_int, positive_number
 
 from .scenarios import GRAMMAR, ScenarioError, named_scenarios, parse_scenario, run_for
 
@@ -31,15 +30,6 @@ REPRODUCE_EXAMPLE = """examples:
   cosim reproduce                                  # every figure and table of Section 4 into results/paper
   cosim reproduce models.ssp --jobs 2 --docs docs  # also docs/reproduction.md and docs/figures/
 """
-BUILD_EXAMPLE = """examples:
-  cosim build                                      # the four FMUs into build/fmus and models.ssp
-  cosim build --dest /tmp/fmus plant               # one FMU, no SSP
-"""
-
-
-class BuildFailed(CosimError, RuntimeError):
-    """An FMU did not build (the message lists every failing FMU)."""
-
 
 # ---------------------------------------------------------------------------------------- arguments
 
@@ -52,35 +42,8 @@ def _scenario_name(text: str) -> str:
     return text
 
 
-def _assignment(text: str) -> str:
-    name, sep, _ = text.partition("=")
-    if not sep or "." not in name.strip():
-        raise argparse.ArgumentTypeError(f"'{text}': expected COMPONENT.VARIABLE=VALUE (e.g. controller.sigma=0.1)")
-    return text
-
-
-def _positive_int(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"'{text}' is not a whole number") from None
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"{value} must be at least 1")
-    return value
-
-
-def _positive_float(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"'{text}' is not a number") from None
-    if not (math.isfinite(value) and value > 0.0):
-        raise argparse.ArgumentTypeError(f"{text} must be a positive number")
-    return value
-
-
 def register(sub, common) -> None:
-    """Add ``scenario``, ``reproduce`` and ``build`` to the ``cosim`` subparsers ``sub``."""
+    """Add ``scenario`` and ``reproduce`` to the ``cosim`` subparsers ``sub`` (``cosim build``: ``fmus.cli``)."""
     p = add_subcommand(
         sub,
         "scenario",
@@ -102,13 +65,13 @@ def register(sub, common) -> None:
     )
     p.add_argument(
         "--param",
-        type=_assignment,
+        type=assignment("--param", "COMPONENT.VARIABLE=VALUE (e.g. controller.sigma=0.1)"),
         action="append",
         default=[],
         metavar="COMP.VAR=VALUE",
         help="override one parameter after the scenario's (repeatable)",
     )
-    p.add_argument("--stop-time", type=_positive_float, metavar="S", help="default: the SSP's (15 s)")
+    p.add_argument("--stop-time", type=positive_number, metavar="S", help="default: the SSP's (15 s)")
     p.add_argument("--output-dir", type=Path, default=Path("results"), metavar="DIR", help="default: results")
     p.add_argument("--list", action="store_true", help="list the paper's named configurations and exit")
 
@@ -127,7 +90,7 @@ def register(sub, common) -> None:
     p.add_argument(
         "--output-dir", type=Path, default=Path("results/paper"), metavar="DIR", help="default: results/paper"
     )
-    p.add_argument("--jobs", type=_positive_int, metavar="N", help="worker processes (default: every core)")
+    p.add_argument("--jobs", type=positive_int, metavar="N", help="worker processes (default: every core)")
     p.add_argument(
         "--docs",
         type=Path,
@@ -137,29 +100,9 @@ def register(sub, common) -> None:
     p.add_argument(
         "--robustness",
         action="store_true",
-        help="also run the Monte Carlo over the paper's uncertainty box (studies.campaign)",
+        help="also run the Monte Carlo over the paper's uncertainty box (studies.robustness)",
     )
-    p.add_argument("--samples", type=_positive_int, metavar="N", help="Monte Carlo samples for --robustness")
-
-    p = add_subcommand(
-        sub,
-        "build",
-        common,
-        cmd_build,
-        "build the FMUs and pack models.ssp",
-        "Build the project's FMUs with pythonfmu (each in its own process) and pack the SSP from ssp/.",
-        BUILD_EXAMPLE,
-    )
-    p.add_argument("names", nargs="*", help="FMUs to build (default all: plant, controller, eso, command)")
-    p.add_argument("--dest", type=Path, default=Path("build/fmus"), metavar="DIR", help="default: build/fmus")
-    p.add_argument(
-        "--ssp",
-        type=Path,
-        default=Path("models.ssp"),
-        metavar="FILE",
-        help="SSP to pack when all FMUs are built (default models.ssp)",
-    )
-    p.add_argument("--no-ssp", action="store_true", help="build the FMUs only")
+    p.add_argument("--samples", type=positive_int, metavar="N", help="Monte Carlo samples for --robustness")
 
 
 # ------------------------------------------------------------------------------------------ scenario
@@ -172,8 +115,7 @@ def _check_ssp(path: str) -> None:
 
 def cmd_scenario(args) -> int:
     """Run one configuration; write CSV, figures and metrics; print the table."""
-    from orchestrator import RunOptions, Simulation, load_ssp
-    from orchestrator.params import parse_assignment
+    from orchestrator import RunOptions, Simulation, load_ssp, parse_assignment
 
     from .analysis import run_metrics, timing_from_parameters
 
@@ -308,37 +250,11 @@ def _reproduce_argv(args) -> list[str]:
 
 def _robustness(args, log) -> str | None:
     """Run the campaign helper's Monte Carlo over the paper's box; return its summary (markdown) or None."""
-    try:
-        from .campaign import run_robustness
-    except ImportError:
-        print("note: --robustness needs studies.campaign (run_robustness), which is not installed", file=sys.stderr)
-        return None
+    from .robustness import run_robustness  # imports the campaigns package only when asked for
+
     out = Path(args.output_dir) / "robustness"
     kwargs = {"samples": args.samples} if args.samples else {}
     log(f"robustness: Monte Carlo over the paper's uncertainty box -> {out}")
     table, summary, figs = run_robustness(args.ssp, out, jobs=args.jobs, **kwargs)
     log(f"robustness: {table}, {out / 'summary.md'}, {len(figs)} figures")
     return summary
-
-
-# --------------------------------------------------------------------------------------------- build
-
-
-def cmd_build(args) -> int:
-    """Build FMUs (and pack the SSP when all are built)."""
-    from fmus.build import FMUS, BuildError, build_fmus, pack_ssp
-
-    try:
-        built = build_fmus(args.dest, args.names or None, jobs=min(4, os.cpu_count() or 1))
-        for path in built.values():
-            if not args.quiet:
-                print(f"built {path}")
-        if not args.no_ssp and set(built) == set(FMUS):
-            packed = pack_ssp(built, args.ssp)
-            if not args.quiet:
-                print(f"packed {packed}")
-        elif not args.no_ssp and not args.quiet:
-            print(f"not packing {args.ssp}: it needs all of {', '.join(FMUS)}")
-    except BuildError as exc:
-        raise BuildFailed(str(exc)) from None
-    return 0

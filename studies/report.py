@@ -1,8 +1,8 @@
-"""``report.md`` of ``cosim reproduce``: the measured values next to Section 4's, claim by claim.
+"""``report.md`` of ``cosim reproduce``: the measured values next to Section 4's, claim by claim, in Markdown.
 
-Every number in the report is computed here from the runs' metrics (:mod:`studies.analysis`, SI units, converted
-to degrees only when written); the text around them is chosen by the measurement (a claim that fails is said
-to fail). The thresholds below are the issue's (claims of the default reading) or stated in the report.
+Every number in the report is computed from the runs' metrics (:mod:`studies.analysis`, SI units, converted to
+degrees only when written); the verdicts, the paper's tables and the thresholds are :mod:`studies.claims`. The
+text around the numbers is chosen by the measurement (a claim that fails is said to fail).
 """
 
 from __future__ import annotations
@@ -13,30 +13,37 @@ from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 
 from . import analysis
-from .scenarios import Scenario
-
-# Section 4 of the paper
-TABLE4 = {  # channel -> (command deg, steady-state error deg, settling time s per law)
-    "theta": (4.0, 0.0020, {"ntsm": 3.049, "fntsm": 2.116, "ifntsm": 1.828}),
-    "phi": (5.0, 0.0025, {"ntsm": 3.267, "fntsm": 2.270, "ifntsm": 1.696}),
-}
-TABLE5 = {  # row -> peak yaw deg per law
-    "with": {"ntsm": 0.027, "fntsm": 0.1498, "ifntsm": 0.2502},
-    "without": {"ntsm": 0.0487, "fntsm": 0.1685, "ifntsm": 0.2859},
-}
-LAWS = ("ntsm", "fntsm", "ifntsm")
-LAW_NAMES = {"ntsm": "NTSM", "fntsm": "FNTSM", "ifntsm": "IFNTSM", "fntsm_mn": "FNTSM(m,n)"}
-CH_NAMES = {"phi": "roll", "theta": "pitch", "psi": "yaw"}
-READINGS = {False: "e in degrees", True: "e in radians"}
-
-# thresholds: the issue's claims of the default reading, and the report's own (stated where used)
-SSE_MAX_DEG = 0.01
-RATIO_MIN = 5.0
-ESO_CONV_MAX = 0.5
-ESO_RMS_MAX = 0.10
-MAGNITUDE_TOL = 0.25  # a measured magnitude "agrees" with the paper's within 25 %
-INSENSITIVE_TOL = 0.20  # epsilon has a "minimal effect" if the settling times spread by at most 20 %
-LIMIT_RTOL = 1e-9  # deflection and rate limits hold to rounding
+from .claims import (
+    CH_NAMES,
+    INSENSITIVE_TOL,
+    LAW_NAMES,
+    LAWS,
+    MAGNITUDE_TOL,
+    READINGS,
+    TABLE4,
+    TABLE5,
+    Claim,
+    Measured,
+    all_known,
+    claim_bucmd_loop,
+    claim_epsilon,
+    claim_eso_laws,
+    claim_eso_ratio,
+    claim_eso_tracking,
+    claim_limits,
+    claim_magnitudes,
+    claim_pitch_largest,
+    claim_settling_order,
+    claim_table5,
+    epsilon_spreads,
+    evaluate_claims,
+    f3,
+    g4,
+    name_of,
+    pct,
+    secs,
+    yaw_rows,
+)
 
 
 @dataclass(frozen=True)
@@ -51,58 +58,7 @@ class Meta:
     stop_time: float
 
 
-@dataclass(frozen=True)
-class Claim:
-    """One statement, the reading it was measured under, the measurement and whether it holds (None: no data)."""
-
-    topic: str
-    reading: str
-    measured: str
-    holds: bool | None
-
-
-def name_of(law: str, plant: str, eso: bool = False, rad: bool = False, **kw) -> str:
-    """File name of a configuration (:class:`studies.scenarios.Scenario` naming)."""
-    return Scenario(law, eso=eso, plant=plant, radians=rad, **kw).name
-
-
-class Measured:
-    """Metric lookup over the outcomes: ``m(run, key)`` in SI, ``nan`` if the run is missing or failed."""
-
-    def __init__(self, outcomes: Mapping):
-        self.outcomes = outcomes
-
-    def __call__(self, run: str, key: str) -> float:
-        o = self.outcomes.get(run)
-        if o is None or not o.ok:
-            return math.nan
-        return float(o.metrics.get(key, math.nan))
-
-    def deg(self, run: str, key: str) -> float:
-        return math.degrees(self(run, key))
-
-    def failed(self, run: str) -> str | None:
-        o = self.outcomes.get(run)
-        return None if o is None or o.ok else f"failed at t = {o.failed_at} s: {o.error}"
-
-
-# ---------------------------------------------------------------------------------------- formatting
-
-
-def f3(x: float) -> str:
-    return "n/a" if x is None or math.isnan(x) else ("never" if math.isinf(x) else f"{x:.3f}")
-
-
-def g4(x: float) -> str:
-    return "n/a" if x is None or math.isnan(x) else ("inf" if math.isinf(x) else f"{x:.4g}")
-
-
-def secs(x: float) -> str:
-    return f"{x:.3f} s" if math.isfinite(x) else ("never" if math.isinf(x) else "n/a")
-
-
-def pct(x: float) -> str:
-    return "n/a" if math.isnan(x) or math.isinf(x) else f"{100 * x:+.0f} %"
+# ---------------------------------------------------------------------------------------- markdown
 
 
 def yes(b: bool | None) -> str:
@@ -114,239 +70,6 @@ def table(header: list[str], rows: list[list[str]]) -> list[str]:
     return out + ["| " + " | ".join(r) + " |" for r in rows] + [""]
 
 
-def spread(values: list[float]) -> float:
-    """(max - min) / min of positive values; nan if any is missing."""
-    if not values or any(math.isnan(v) for v in values):
-        return math.nan
-    return (max(values) - min(values)) / min(values) if min(values) > 0 else math.inf
-
-
-def all_known(values) -> bool:
-    return all(not math.isnan(v) for v in values)
-
-
-# -------------------------------------------------------------------------------------------- claims
-
-
-def claim_settling_order(m: Measured, rad: bool) -> Claim:
-    t = {(law, ch): m(name_of(law, "nominal", rad=rad), f"settling_{ch}") for law in LAWS for ch in ("theta", "phi")}
-    ok = all_known(t.values()) and all(t["ifntsm", c] < t["fntsm", c] < t["ntsm", c] for c in ("theta", "phi"))
-    text = "; ".join(
-        f"{CH_NAMES[c]} " + " / ".join(f3(t[law, c]) for law in reversed(LAWS)) + " s" for c in ("theta", "phi")
-    )
-    return Claim(
-        "settling IFNTSM < FNTSM < NTSM, pitch and roll (Table 4)",
-        READINGS[rad],
-        f"IFNTSM / FNTSM / NTSM: {text}",
-        ok if all_known(t.values()) else None,
-    )
-
-
-def claim_sse(m: Measured, rad: bool) -> Claim:
-    v = {(law, ch): m.deg(name_of(law, "nominal", rad=rad), f"sse_{ch}") for law in LAWS for ch in ("theta", "phi")}
-    worst = max(v, key=lambda k: v[k]) if all_known(v.values()) else None
-    text = "n/a"
-    if worst:
-        text = f"largest {g4(v[worst])} deg ({LAW_NAMES[worst[0]]} {CH_NAMES[worst[1]]})"
-        over = [k for k, x in v.items() if x >= SSE_MAX_DEG]
-        if over:
-            text += f"; not below {SSE_MAX_DEG:g} deg: " + ", ".join(
-                f"{LAW_NAMES[law]} {CH_NAMES[ch]} (error at 8 s "
-                f"{g4(m.deg(name_of(law, 'nominal', rad=rad), f'err_end_{ch}'))} deg)"
-                for law, ch in over
-            )
-    return Claim(
-        f"steady-state error < {SSE_MAX_DEG} deg, all laws, pitch and roll",
-        READINGS[rad],
-        text,
-        None if worst is None else v[worst] < SSE_MAX_DEG,
-    )
-
-
-def eso_ratio(m: Measured, plant: str, rad: bool, key: str = "peak_err_unc") -> float:
-    return m(name_of("ifntsm", plant, rad=rad), key) / m(name_of("ifntsm", plant, eso=True, rad=rad), key)
-
-
-def claim_eso_ratio(m: Measured, rad: bool) -> Claim:
-    r = {p: eso_ratio(m, p, rad) for p in ("plus", "minus")}
-    chans = analysis.CHANNELS
-    per = "; ".join(
-        f"{p}: " + ", ".join(f"{CH_NAMES[c]} {eso_ratio(m, p, rad, f'peak_err_unc_{c}'):.1f}x" for c in chans)
-        for p in r
-    )
-    text = f"peak attitude error ratio +30 %: {r['plus']:.1f}x, -30 %: {r['minus']:.1f}x (per channel {per})"
-    return Claim(
-        f"IFNTSM-ESO peak attitude error in [5, 8) s >= {RATIO_MIN:g}x smaller than IFNTSM, both signs",
-        READINGS[rad],
-        text,
-        all(x >= RATIO_MIN for x in r.values()) if all_known(r.values()) else None,
-    )
-
-
-def claim_eso_tracking(m: Measured, rad: bool, bucmd: bool = False) -> Claim:
-    runs = [name_of("ifntsm", p, eso=True, rad=rad, eso_input_command=bucmd) for p in ("plus", "minus")]
-    conv = [m(r, f"eso_conv_{c}") for r in runs for c in analysis.CHANNELS]
-    rms = [m(r, f"eso_rms_{c}") for r in runs for c in analysis.CHANNELS]
-    hold = [m(r, f"eso_conv_hold_{c}") for r in runs for c in analysis.CHANNELS]
-    ok = all_known(conv + rms) and max(conv) <= ESO_CONV_MAX and max(rms) <= ESO_RMS_MAX
-    reading = READINGS[rad] + (", ESO fed B U_cmd" if bucmd else "")
-    text = (
-        f"slowest convergence {secs(max(conv))} ({secs(max(hold))} judged while the pulse is held), worst RMS "
-        f"{pct(max(rms))[1:]} of the range of D (both signs)"
-    )
-    return Claim(
-        f"ESO converges within {ESO_CONV_MAX} s and tracks D within {ESO_RMS_MAX:.0%} RMS, every channel",
-        reading,
-        text if all_known(conv + rms) else "n/a",
-        ok if all_known(conv + rms) else None,
-    )
-
-
-def claim_limits(m: Measured, delta_max: float, rate_max: float) -> Claim:
-    names = [n for n, o in m.outcomes.items() if o.metrics]
-    d = max(m.outcomes[n].metrics["peak_deflection"] for n in names)
-    r = max(m.outcomes[n].metrics["peak_rate"] for n in names)
-    sat = [n for n in names if m.outcomes[n].metrics["saturation_time"] > 0.0]
-    ok = d <= delta_max * (1 + LIMIT_RTOL) and r <= rate_max * (1 + LIMIT_RTOL)
-    text = (
-        f"largest deflection {math.degrees(d):.2f} deg (limit {math.degrees(delta_max):g}), largest rate "
-        f"{math.degrees(r):.2f} deg/s (limit {math.degrees(rate_max):g}); at the deflection limit in "
-        + (", ".join(f"{n} ({m.outcomes[n].metrics['saturation_time']:.2f} s)" for n in sat) or "no run")
-    )
-    return Claim("no surface exceeds its deflection or rate limit (every run)", "all runs", text, ok)
-
-
-def claim_magnitudes(m: Measured, rad: bool) -> Claim:
-    diffs = []
-    for ch, (_, _, paper) in TABLE4.items():
-        for law in LAWS:
-            diffs.append(m(name_of(law, "nominal", rad=rad), f"settling_{ch}") / paper[law] - 1.0)
-    ok = all(abs(x) <= MAGNITUDE_TOL for x in diffs) if all_known(diffs) else None
-    text = f"settling times differ from Table 4 by {pct(min(diffs))} to {pct(max(diffs))}"
-    return Claim(f"Table 4 settling magnitudes (within {MAGNITUDE_TOL:.0%})", READINGS[rad], text, ok)
-
-
-def epsilon_spreads(m: Measured, rad: bool, plant: str = "nominal") -> dict[str, float]:
-    """Spread of the settling times over epsilon = 6, 10, 20 per channel (IFNTSM-ESO)."""
-    out = {}
-    for ch in ("phi", "theta"):
-        vals = [m(name_of("ifntsm", plant, eso=True, rad=rad, epsilon=e), f"settling_{ch}") for e in (6.0, 10.0)]
-        vals.append(m(name_of("ifntsm", plant, eso=True, rad=rad), f"settling_{ch}"))
-        out[ch] = spread(vals)
-    return out
-
-
-def claim_epsilon(m: Measured, rad: bool) -> Claim:
-    s = epsilon_spreads(m, rad)
-    ok = all(x <= INSENSITIVE_TOL for x in s.values()) if all_known(s.values()) else None
-    text = "settling time spread over epsilon = 6 / 10 / 20, nominal plant: " + ", ".join(
-        f"{CH_NAMES[c]} {pct(x)[1:]}" for c, x in s.items()
-    )
-    return Claim(f"epsilon = 6, 10, 20 has a minimal effect (spread <= {INSENSITIVE_TOL:.0%})", READINGS[rad], text, ok)
-
-
-def yaw_rows(m: Measured, rad: bool) -> dict[str, dict[str, float]]:
-    return {
-        "without": {law: m.deg(name_of(law, "nominal", rad=rad), "peak_yaw") for law in LAWS},
-        "with": {law: m.deg(name_of(law, "plus", rad=rad), "peak_yaw") for law in LAWS},
-    }
-
-
-def claim_table5(m: Measured, rad: bool) -> Claim:
-    rows = yaw_rows(m, rad)
-    known = all_known([v for r in rows.values() for v in r.values()])
-    order = {k: r["ntsm"] < r["fntsm"] < r["ifntsm"] for k, r in rows.items()}
-    smaller = [rows["with"][law] < rows["without"][law] for law in LAWS]
-    text = (
-        f"NTSM < FNTSM < IFNTSM: without uncertainty {order['without']}, with {order['with']}; "
-        f"'with' row below 'without' (as printed) for {sum(smaller)} of 3 laws"
-    )
-    return Claim(
-        "Table 5 pattern: yaw peak grows NTSM < FNTSM < IFNTSM; 'with' row below 'without'",
-        READINGS[rad],
-        text if known else "n/a",
-        (all(order.values()) and all(smaller)) if known else None,
-    )
-
-
-def claim_eso_laws(m: Measured, rad: bool) -> Claim:
-    ifn, nt = name_of("ifntsm", "plus", eso=True, rad=rad), name_of("ntsm", "plus", eso=True, rad=rad)
-    keys = [f"settling_{c}" for c in ("phi", "theta")] + [f"settling_off_{c}" for c in ("phi", "theta")]
-    pairs = [(m(ifn, k), m(nt, k)) for k in keys]
-    known = all_known([x for p in pairs for x in p])
-    text = ", ".join(
-        f"{k.replace('settling_', '')} {f3(a)} vs {f3(b)} s" for k, (a, b) in zip(keys, pairs, strict=True)
-    )
-    return Claim(
-        "IFNTSM-ESO converges faster than NTSM-ESO (Figs. 11-12)",
-        READINGS[rad] + ", +30 %",
-        text,
-        all(a < b for a, b in pairs) if known else None,
-    )
-
-
-def claim_pitch_largest(m: Measured, rad: bool) -> Claim:
-    vals = {
-        p: {c: m.deg(name_of("ifntsm", p, rad=rad), f"peak_err_unc_{c}") for c in analysis.CHANNELS}
-        for p in ("plus", "minus")
-    }
-    known = all_known([v for d in vals.values() for v in d.values()])
-    ok = all(max(d, key=d.get) == "theta" for d in vals.values()) if known else None
-    text = "; ".join(
-        f"{p}: " + ", ".join(f"{CH_NAMES[c]} {g4(v)}" for c, v in d.items()) + " deg" for p, d in vals.items()
-    )
-    return Claim("with uncertainty, IFNTSM's largest error is in pitch (Figs. 5-7)", READINGS[rad], text, ok)
-
-
-def claim_bucmd_loop(m: Measured, rad: bool) -> Claim:
-    parts, ok = [], True
-    for p in ("plus", "minus"):
-        lit = name_of("ifntsm", p, eso=True, rad=rad, eso_input_command=True)
-        ach = name_of("ifntsm", p, eso=True, rad=rad)
-        fail = m.failed(lit)
-        if fail:
-            parts.append(f"{p}: {fail}")
-            ok = False
-            continue
-        a, b = m.deg(lit, "peak_err_unc"), m.deg(ach, "peak_err_unc")
-        parts.append(
-            f"{p}: peak attitude error {g4(a)} deg (B U_ach: {g4(b)} deg), at the deflection limit "
-            f"{m(lit, 'saturation_time'):.2f} s"
-        )
-        ok = ok and a <= 2.0 * b
-    return Claim(
-        "ESO fed B U_cmd (literal eq. 17) keeps the loop as good as B U_ach (within 2x)",
-        READINGS[rad],
-        "; ".join(parts),
-        ok,
-    )
-
-
-def evaluate_claims(m: Measured, timing: analysis.Timing) -> tuple[list[Claim], list[Claim]]:
-    """(claims of the issue under the default reading, the fragile claims under every reading)."""
-    default = [
-        claim_settling_order(m, False),
-        claim_sse(m, False),
-        claim_eso_ratio(m, False),
-        claim_eso_tracking(m, False),
-        claim_limits(m, timing.delta_max, timing.rate_max),
-    ]
-    fragile = []
-    for rad in (False, True):
-        fragile += [claim_magnitudes(m, rad), claim_epsilon(m, rad), claim_table5(m, rad)]
-    for rad in (False, True):
-        fragile += [claim_pitch_largest(m, rad), claim_eso_laws(m, rad)]
-    fragile += [
-        claim_settling_order(m, True),
-        claim_sse(m, True),
-        claim_eso_ratio(m, True),
-        claim_eso_tracking(m, True),
-    ]
-    for rad in (False, True):
-        fragile += [claim_bucmd_loop(m, rad), claim_eso_tracking(m, rad, bucmd=True)]
-    return default, fragile
-
-
 def claims_table(claims: list[Claim]) -> list[str]:
     return table(
         ["claim", "reading", "measured", "holds"], [[c.topic, c.reading, c.measured, yes(c.holds)] for c in claims]
@@ -356,7 +79,7 @@ def claims_table(claims: list[Claim]) -> list[str]:
 # -------------------------------------------------------------------------------------------- sections
 
 
-def _figure(figures: Mapping[str, str], key: str, caption: str) -> list[str]:
+def figure_lines(figures: Mapping[str, str], key: str, caption: str) -> list[str]:
     return [f"![{caption}]({figures[key]})", ""] if key in figures else [f"({caption}: no figure, run missing)", ""]
 
 
@@ -380,8 +103,8 @@ def section_header(m: Measured, meta: Meta) -> list[str]:
         "Raw data next to this report when generated: `runs/<run>.csv` (SI units) and `metrics.csv` (degrees).",
         "",
         "The paper's exact numbers depend on aerodynamic data it does not publish (the moment derivatives here are",
-        "the estimate of `aircraft-data.md`), on an actuator model it does not give (first order, 0.05 s) and on a",
-        "unit it never states (the sliding-surface error). The main reading is **error in degrees, observer fed the",
+        "the estimate of `docs/aircraft-data.md`), on an actuator model it does not give (first order, 0.05 s) and on",
+        "a unit it never states (the sliding-surface error). The main reading is **error in degrees, observer fed the",
         "achieved moment B U_ach** (`controller.error_scale = 180/pi`, `controller.eso_input_measured = true`, the",
         "defaults of `models.ssp`); every key comparison is rerun with the error in radians and with the observer fed",
         "B U_cmd (the paper's literal eq. 17). Uncertainty runs use the parameter sets `uncertain_plus` /",
@@ -446,9 +169,9 @@ def section_table4(m: Measured, figures: Mapping[str, str]) -> list[str]:
     out += ["Steady-state error (deg): largest error over 7-8 s, in brackets the error at 8 s:", ""]
     out += table(["channel", "reading", "paper", "NTSM", "FNTSM", "IFNTSM"], rows)
     out += section_speedups(m)
-    out += _figure(figures, "laws_nominal", "Figs. 2-4, error in degrees")
+    out += figure_lines(figures, "laws_nominal", "Figs. 2-4, error in degrees")
     out += [sentence_figs_2_4(m), ""]
-    out += _figure(figures, "rad_laws_nominal", "Figs. 2-4, error in radians")
+    out += figure_lines(figures, "rad_laws_nominal", "Figs. 2-4, error in radians")
     return out
 
 
@@ -540,7 +263,7 @@ def section_uncertain(m: Measured, figures: Mapping[str, str]) -> list[str]:
     out += ["Peak error over [5, 8) s (deg):", ""]
     out += table(["reading", "uncertainty", "channel", "IFNTSM", "IFNTSM-ESO", "ratio"], rows)
     pitch = claim_pitch_largest(m, False)
-    out += _figure(figures, "ifntsm_uncertain", "Figs. 5-7")
+    out += figure_lines(figures, "ifntsm_uncertain", "Figs. 5-7")
     out += [
         f"Figs. 5-7 (degrees): the uncertainty leaves IFNTSM alone with a lasting error ({pitch.measured}); "
         + (
@@ -552,18 +275,18 @@ def section_uncertain(m: Measured, figures: Mapping[str, str]) -> list[str]:
         "",
     ]
     r = claim_eso_ratio(m, False)
-    out += _figure(figures, "ifntsm_eso_uncertain", "Figs. 8-10")
+    out += figure_lines(figures, "ifntsm_eso_uncertain", "Figs. 8-10")
     out += [
         f"Figs. 8-10 (degrees): with the ESO, {r.measured}. "
         + (
-            "The reduction of the peak attitude error reaches the issue's 5x in both signs. "
+            "The reduction of the peak attitude error reaches the 5x reduction criterion in both signs. "
             if r.holds
             else "The reduction of the peak attitude error does **not** reach 5x in both signs. "
         )
         + sentence_eso_peak(m),
         "",
     ]
-    out += _figure(figures, "rad_eso_uncertain", "Figs. 5-10, error in radians")
+    out += figure_lines(figures, "rad_eso_uncertain", "Figs. 5-10, error in radians")
     return out
 
 
@@ -597,7 +320,7 @@ def section_eso_laws(m: Measured, figures: Mapping[str, str]) -> list[str]:
         ],
         [[x.reading, x.measured, yes(x.holds)] for x in c],
     )
-    out += _figure(figures, "eso_laws", "Figs. 11-12")
+    out += figure_lines(figures, "eso_laws", "Figs. 11-12")
     out += [
         (
             "Figs. 11-12: IFNTSM-ESO converges faster than NTSM-ESO on both edges and in both channels, as the "
@@ -619,7 +342,7 @@ def section_deflections(m: Measured, figures: Mapping[str, str], timing: analysi
     lim = claim_limits(m, timing.delta_max, timing.rate_max)
     out = ["## Fig. 13: surface deflections", ""]
     out += table(["run", "peak deflection (deg)", "peak rate (deg/s)", "time at the limit (s)"], rows)
-    out += _figure(figures, "deflections", "Fig. 13")
+    out += figure_lines(figures, "deflections", "Fig. 13")
 
     def radians(o) -> bool:
         return dict(o.run.params).get("controller.error_scale") == 1.0
@@ -674,7 +397,7 @@ def section_epsilon(m: Measured, figures: Mapping[str, str]) -> list[str]:
         ],
         rows,
     )
-    out += _figure(figures, "epsilon", "Figs. 14-15")
+    out += figure_lines(figures, "epsilon", "Figs. 14-15")
     out += [
         f"Figs. 14-15: {c[0].measured} in degrees ({'minimal effect' if c[0].holds else 'not a minimal effect'}); "
         f"{c[1].measured} in radians ({'minimal effect' if c[1].holds else 'not a minimal effect'}). With the "
@@ -711,14 +434,14 @@ def section_eso(m: Measured, figures: Mapping[str, str]) -> list[str]:
         "",
     ]
     out += table(["reading", "observer input", "uncertainty", "roll", "pitch", "yaw"], rows)
-    out += _figure(figures, "disturbance_plus", "Figs. 16-18, +30 %")
-    out += _figure(figures, "disturbance_minus", "Figs. 16-18, -30 %")
+    out += figure_lines(figures, "disturbance_plus", "Figs. 16-18, +30 %")
+    out += figure_lines(figures, "disturbance_minus", "Figs. 16-18, -30 %")
     out += [
         f"Figs. 16-18 (degrees, B U_ach): {c.measured}: "
         + (
             "the ESO estimates D precisely in every channel, as the paper says."
             if c.holds
-            else "the issue's 0.5 s / 10 % is **not** met in every channel."
+            else "the 0.5 s / 10 % tracking criterion is **not** met in every channel."
         )
         + f" In radians the estimate converges within {secs(rad_hold)} while the pulse is held but leaves the 10 % "
         "band again after the step back at 8 s, where the stiffer loop moves D faster (the bracketed times)."
@@ -792,8 +515,8 @@ def reading_observer(m: Measured, figures: Mapping[str, str]) -> list[str]:
     ]
     return (
         out
-        + _figure(figures, "bucmd", "B U_ach vs B U_cmd")
-        + _figure(figures, "bucmd_disturbance", "D vs the estimate of an ESO fed B U_cmd")
+        + figure_lines(figures, "bucmd", "B U_ach vs B U_cmd")
+        + figure_lines(figures, "bucmd_disturbance", "D vs the estimate of an ESO fed B U_cmd")
     )
 
 
@@ -932,7 +655,7 @@ def render(outcomes: Mapping, figures: Mapping[str, str], meta: Meta, timing: an
     default, fragile = evaluate_claims(m, timing)
     parts: list[Callable[[], list[str]]] = [
         lambda: section_header(m, meta),
-        lambda: ["## Claims of the issue, default reading (degrees, B U_ach)", ""] + claims_table(default),
+        lambda: ["## Reproduction criteria, default reading (degrees, B U_ach)", ""] + claims_table(default),
         lambda: ["## Claims found fragile, under every reading", ""] + claims_table(fragile),
         section_definitions,
         lambda: section_table4(m, figures),

@@ -4,7 +4,8 @@ The runs (:func:`paper_runs`) are the paper's configurations under the main read
 observer fed the achieved moment B U_ach) and under the alternatives (error in radians; observer fed B U_cmd, the
 paper's literal eq. 17). They run in a process pool: each worker loads the SSP once and reuses its FMU instances
 (``fmi2Reset`` between runs); each run's CSV is written as it goes, so nothing computed is lost on a failure or
-an interrupt. Figures, ``metrics.csv`` and ``report.md`` follow (:mod:`studies.report`).
+an interrupt. Figures, ``metrics.csv`` and ``report.md`` follow (verdicts :mod:`studies.claims`, text
+:mod:`studies.report`).
 
 Layout of the output folder (default ``results/paper``)::
 
@@ -396,7 +397,7 @@ def append_robustness(options: ReproduceOptions, summary: str) -> None:
         "",
         "## Beyond the paper: the whole uncertainty box (`--robustness`)",
         "",
-        "The paper tests only the boundary values of the uncertainty. `studies.campaign` also ran a Monte Carlo "
+        "The paper tests only the boundary values of the uncertainty. `studies.robustness` also ran a Monte Carlo "
         "(Latin hypercube) over k_I, k_C in [-30, 30] % and a CG offset up to [10, 2, 2] % c_A for IFNTSM-ESO, "
         f"IFNTSM and NTSM-ESO; the full summary is `{where}`.",
         "",

@@ -3,7 +3,7 @@
 A configuration is a controller law (NTSM, FNTSM, IFNTSM; Table 3), with or without the ESO (law 20 or 15), a
 plant case (nominal, or the boundary uncertainty k_I = k_C = +-30 % with the CG offset [10, 2, 2] % c_A from
 5 s: the parameter sets ``nominal``, ``uncertain_plus``, ``uncertain_minus`` of ``models.ssp``) and the readings
-of the paper's ambiguities (``../shared/feasibility.md``):
+of the paper's ambiguities (``docs/prototype.md``, ``docs/reproduction.md``):
 
 * the unit of the sliding-surface error: degrees (``error_scale = 180/pi``, the default) or radians (``1``);
   Table 3's epsilon and sigma are then in those units;

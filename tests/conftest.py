@@ -9,6 +9,9 @@ from hypothesis import settings
 
 from fmus.build import build_fmus
 
+# test_fmus (the small test FMUs, built once per session) and private_tmp, for every tier
+pytest_plugins = ["testkit.fixtures"]
+
 # Deterministic property tests: the same examples on every run and machine (CI must not flake on a new seed or a
 # slow, shared core); `make fuzz` and COSIM_FUZZ_EXAMPLES explore further.
 settings.register_profile("cosim", derandomize=True, deadline=None, database=None)

@@ -5,21 +5,9 @@ Staged by ``fmus/build.py`` as ``ifntsm_command_slave.py`` next to the bundled `
 
 from __future__ import annotations
 
-import dataclasses
-
-from ifntsm_command.fmi_support import (
-    FastRealAccess,
-    Var,
-    guard_hook,
-    log_error,
-    parameter_vars,
-    params_from_slave,
-    raise_if_problems,
-    register_variables,
-)
+from ifntsm_command.fmi_support import SlaveBase, Var, guard_hook, parameter_vars
 from ifntsm_command.generator import advance_states, command_channels, initial_states, references
 from ifntsm_command.params import CHANNELS, CommandParams, check_params
-from pythonfmu import Fmi2Slave
 
 _AXIS_NAME = {"phi": "roll", "theta": "pitch", "psi": "yaw"}
 
@@ -33,9 +21,10 @@ OUTPUTS: list[Var] = [
     )
 ]
 _STATE_KEY = "command_prefilter"
+_T0_KEY = "command_t0"
 
 
-class AttitudeCommand(FastRealAccess, Fmi2Slave):
+class AttitudeCommand(SlaveBase):
     """Attitude reference generator (roll, pitch, yaw) with exact first and second derivatives, no inputs.
 
     Per channel a step, pulse, doublet or sine on a base value, optionally through an exact second-order
@@ -43,38 +32,28 @@ class AttitudeCommand(FastRealAccess, Fmi2Slave):
     start time.
     """
 
+    COMPONENT = "command"
+    PARAMS = CommandParams
     VARIABLES: list[Var] = parameter_vars(CommandParams) + OUTPUTS
+    HIDDEN_KEYS = (_STATE_KEY, _T0_KEY)
+    check_params = staticmethod(check_params)
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
-        for f in dataclasses.fields(CommandParams):
-            setattr(self, f.name, f.default)
-        for v in OUTPUTS:
-            setattr(self, v.name, 0.0)
-        register_variables(self, self.VARIABLES)
-        self._t0 = 0.0
         self._channels = None
         self._states = None
-
-    def setup_experiment(self, start_time, stop_time=None, tolerance=None):
-        self._t0 = float(start_time)
 
     @guard_hook
     def enter_initialization_mode(self):
         # The references at t0 depend on parameters only: publish them now, so that a master settling the
         # connections in initialization mode gives the controller the right t0 reference.
-        params = params_from_slave(self, CommandParams)
+        params = self.current_params()
         if not check_params(params):
             self._initialize(params)
 
     @guard_hook
     def exit_initialization_mode(self):
-        params = params_from_slave(self, CommandParams)
-        problems = check_params(params)
-        if problems:
-            log_error(self, "command: invalid parameters: " + "; ".join(problems))
-        raise_if_problems("command", problems)
-        self._initialize(params)
+        self._initialize(self.checked_params())
 
     def _initialize(self, params: CommandParams) -> None:
         self._channels = command_channels(params)
@@ -93,19 +72,13 @@ class AttitudeCommand(FastRealAccess, Fmi2Slave):
         self.theta_ref, self.theta_ref_dot, self.theta_ref_ddot = ref_theta
         self.psi_ref, self.psi_ref_dot, self.psi_ref_ddot = ref_psi
 
-    @guard_hook
-    def _get_fmu_state(self):
-        state = super()._get_fmu_state()
-        state[_STATE_KEY] = [list(x) for x in self._states] if self._states is not None else None
-        state["command_t0"] = self._t0
-        return state
+    def hidden_state(self) -> dict:
+        states = [list(x) for x in self._states] if self._states is not None else None
+        return {_STATE_KEY: states, _T0_KEY: self._t0}
 
-    @guard_hook
-    def _set_fmu_state(self, state):
-        state = dict(state)
-        saved = state.pop(_STATE_KEY)
-        self._t0 = float(state.pop("command_t0"))
-        super()._set_fmu_state(state)
+    def restore_hidden_state(self, hidden: dict) -> None:
+        self._t0 = float(hidden[_T0_KEY])
+        saved = hidden[_STATE_KEY]
         if saved is not None:
-            self._channels = command_channels(params_from_slave(self, CommandParams))
+            self._channels = command_channels(self.current_params())
             self._states = [(float(x[0]), float(x[1])) for x in saved]

@@ -10,7 +10,8 @@ dynamics without any matrix inversion:
 
 with X''_des = r'' + e''_s / k, where e''_s is the scaled error acceleration of :func:`surfaces.channel_law`
 and k = ``error_scale`` (see ``docs/controller.md`` for the unit convention). Everything is unrolled scalar
-code: 3-vectors through numpy cost about 6x more per call (``/work/shared/feasibility.md``).
+code: 3-vectors through numpy cost about 6x more per call (``docs/prototype.md``). P_X, P_X' and P_X^-1
+come from :mod:`kinematics` (``fmus/kinematics.py``), which the plant shares.
 """
 
 from __future__ import annotations
@@ -20,11 +21,11 @@ from dataclasses import dataclass
 from math import cos, sin
 from typing import NamedTuple
 
+from .kinematics import body_rates, euler_rates_tan, rate_product
 from .params import ControllerParams
 from .surfaces import SurfaceGains, channel_law, surface_gains
 
 Vec3 = tuple[float, float, float]
-Mat3 = tuple[Vec3, Vec3, Vec3]
 
 _TWO_PI = 2.0 * math.pi
 
@@ -93,22 +94,6 @@ def law_constants(p: ControllerParams) -> LawConstants:
     )
 
 
-def kinematic_matrix(phi: float, theta: float) -> Mat3:
-    """P_X of eq. (6): omega_b = P_X X' [-], rows (p, q, r), columns (phi', theta', psi')."""
-    sf, cf, st, ct = sin(phi), cos(phi), sin(theta), cos(theta)
-    return ((1.0, 0.0, -st), (0.0, cf, ct * sf), (0.0, -sf, ct * cf))
-
-
-def kinematic_matrix_rate(phi: float, theta: float, phi_dot: float, theta_dot: float) -> Mat3:
-    """Time derivative P_X' of eq. (6) [1/s], from the Euler angles [rad] and their rates [rad/s]."""
-    sf, cf, st, ct = sin(phi), cos(phi), sin(theta), cos(theta)
-    return (
-        (0.0, 0.0, -ct * theta_dot),
-        (0.0, -sf * phi_dot, -st * sf * theta_dot + ct * cf * phi_dot),
-        (0.0, -cf * phi_dot, -st * cf * theta_dot - ct * sf * phi_dot),
-    )
-
-
 def control_acceleration(U: Vec3, phi: float, theta: float, c: LawConstants) -> Vec3:
     """B U = P_X^-1 I^-1 U of eq. (8): Euler-angle acceleration [rad/s^2] produced by the moment U [N m].
 
@@ -118,40 +103,27 @@ def control_acceleration(U: Vec3, phi: float, theta: float, c: LawConstants) -> 
     w1 = ia * U[0] + idd * U[2]
     w2 = ib * U[1]
     w3 = idd * U[0] + ic * U[2]
-    sf, cf = sin(phi), cos(phi)
     ct = cos(theta)
     if -_COS_THETA_MIN < ct < _COS_THETA_MIN:
         raise SingularAttitudeError(f"theta = {theta:.6g} rad is at +-90 deg, where P_X (eq. 6) is singular")
-    tt = sin(theta) / ct
-    rot = sf * w2 + cf * w3
-    return (w1 + tt * rot, cf * w2 - sf * w3, rot / ct)
+    return euler_rates_tan(sin(phi), cos(phi), sin(theta) / ct, ct, w1, w2, w3)
 
 
-def drift_acceleration(X: Vec3, X_dot: Vec3, omega: Vec3, c: LawConstants) -> Vec3:
-    """F x2 of eq. (8) [rad/s^2]: -P_X^-1 I^-1 (Omega I P_X X') - P_X^-1 P_X' X' (nominal inertia).
+def drift_moment(X: Vec3, X_dot: Vec3, omega: Vec3, c: LawConstants) -> Vec3:
+    """-B^-1 F x2 = omega x (I P_X X') + I P_X' X' [N m] of eq. (8), nominal inertia.
 
-    Used by tests and documentation; :func:`compute_control` applies B^-1 F x2 without inverting anything.
+    X [rad], X_dot [rad/s], omega = (p, q, r) [rad/s]: tuples of 3 floats. Law (15) adds this moment to
+    I P_X X''_des; ``tests/reference/controller.py`` has F x2 in matrix form to check it.
     """
-    M = _drift_moment(X, X_dot, omega, c)
-    return control_acceleration((-M[0], -M[1], -M[2]), X[0], X[1], c)
-
-
-def _drift_moment(X: Vec3, X_dot: Vec3, omega: Vec3, c: LawConstants) -> Vec3:
-    """-B^-1 F x2 = omega x (I P_X X') + I P_X' X' [N m]."""
     phi, theta = X[0], X[1]
     phid, thetad, psid = X_dot
     sf, cf, st, ct = sin(phi), cos(phi), sin(theta), cos(theta)
     Ix, Iy, Iz, Ixz = c.inertia
     # w = P_X X' (equals omega when the inputs are consistent; eq. 8 is written with P_X X')
-    w1 = phid - st * psid
-    w2 = cf * thetad + ct * sf * psid
-    w3 = -sf * thetad + ct * cf * psid
+    w1, w2, w3 = body_rates(sf, cf, st, ct, phid, thetad, psid)
     h1, h2, h3 = Ix * w1 - Ixz * w3, Iy * w2, Iz * w3 - Ixz * w1
     p, q, r = omega
-    # P_X' X'
-    v1 = -ct * thetad * psid
-    v2 = -sf * phid * thetad + (ct * cf * phid - st * sf * thetad) * psid
-    v3 = -cf * phid * thetad - (ct * sf * phid + st * cf * thetad) * psid
+    v1, v2, v3 = rate_product(sf, cf, st, ct, phid, thetad, psid)
     return (
         q * h3 - r * h2 + Ix * v1 - Ixz * v3,
         r * h1 - p * h3 + Iy * v2,
@@ -211,13 +183,11 @@ def compute_control(
     phi, theta = X[0], X[1]
     sf, cf, st, ct = sin(phi), cos(phi), sin(theta), cos(theta)
     # body angular acceleration P_X X''_des, then the moment I (.) of eq. (8)
-    v1 = x1 - st * x3
-    v2 = cf * x2 + ct * sf * x3
-    v3 = -sf * x2 + ct * cf * x3
+    v1, v2, v3 = body_rates(sf, cf, st, ct, x1, x2, x3)
     Ix, Iy, Iz, Ixz = c.inertia
     U = (Ix * v1 - Ixz * v3, Iy * v2, Iz * v3 - Ixz * v1)
     if not c.use_eso:
-        M = _drift_moment(X, X_dot, omega, c)
+        M = drift_moment(X, X_dot, omega, c)
         U = (U[0] + M[0], U[1] + M[1], U[2] + M[2])
     a = control_acceleration(U_ach if c.eso_input_measured else U, phi, theta, c)
     return ControlOutput(U, a, (s1, s2, s3), e)

@@ -6,22 +6,9 @@ package.
 
 from __future__ import annotations
 
-import dataclasses
-
-from ifntsm_controller.fmi_support import (
-    FastRealAccess,
-    Var,
-    check_finite,
-    guard_hook,
-    log_error,
-    parameter_vars,
-    params_from_slave,
-    raise_if_problems,
-    register_variables,
-)
+from ifntsm_controller.fmi_support import SlaveBase, Var, check_finite, guard_hook, log_error, parameter_vars
 from ifntsm_controller.law import SingularAttitudeError, compute_control, law_constants
 from ifntsm_controller.params import ControllerParams, check_params
-from pythonfmu import Fmi2Slave
 
 _AXES = ("phi", "theta", "psi")
 _AXIS_NAME = {"phi": "roll", "theta": "pitch", "psi": "yaw"}
@@ -93,7 +80,7 @@ OUTPUTS: list[Var] = (
 _OUT = tuple(v.name for v in OUTPUTS)
 
 
-class IfntsmController(FastRealAccess, Fmi2Slave):
+class IfntsmController(SlaveBase):
     """IFNTSM / FNTSM / NTSM sliding-mode attitude controller (laws 15 and 20) with sample-and-hold outputs.
 
     Every ``do_step(t, h)`` evaluates the law from the inputs present at t and writes the outputs at once, so
@@ -102,22 +89,20 @@ class IfntsmController(FastRealAccess, Fmi2Slave):
     too, so the outputs at t0 already match the initial inputs.
     """
 
+    COMPONENT = "controller"
+    PARAMS = ControllerParams
     VARIABLES: list[Var] = parameter_vars(ControllerParams) + INPUTS + OUTPUTS
+    check_params = staticmethod(check_params)
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
-        for f in dataclasses.fields(ControllerParams):
-            setattr(self, f.name, f.default)
-        for name in _IN + _OUT:
-            setattr(self, name, 0.0)
-        register_variables(self, self.VARIABLES)
         self._constants = None
 
     @guard_hook
     def enter_initialization_mode(self):
         # FMI 2.0 (2.2.8): outputs are initial unknowns, computed in initialization mode. While the master
         # settles the connections, every read of outputs first evaluates the law on the inputs set so far.
-        params = params_from_slave(self, ControllerParams)
+        params = self.current_params()
         if not check_params(params):
             self._constants = law_constants(params)
             self.get_real = self._get_real_initializing
@@ -130,12 +115,7 @@ class IfntsmController(FastRealAccess, Fmi2Slave):
     @guard_hook
     def exit_initialization_mode(self):
         self.__dict__.pop("get_real", None)  # back to the class's (fast) get_real for the run
-        params = params_from_slave(self, ControllerParams)
-        problems = check_params(params)
-        if problems:
-            log_error(self, "controller: invalid parameters: " + "; ".join(problems))
-        raise_if_problems("controller", problems)
-        self._constants = law_constants(params)
+        self._constants = law_constants(self.checked_params())
         problem = self._evaluate()
         if problem:
             log_error(self, f"controller: at initialization: {problem}")
@@ -149,12 +129,10 @@ class IfntsmController(FastRealAccess, Fmi2Slave):
             return False
         return True
 
-    @guard_hook
-    def _set_fmu_state(self, state):
-        super()._set_fmu_state(state)
+    def restore_hidden_state(self, hidden: dict) -> None:
         # parameters are part of the state: derive the constants from the restored ones
         if self._constants is not None:
-            self._constants = law_constants(params_from_slave(self, ControllerParams))
+            self._constants = law_constants(self.current_params())
 
     def _evaluate(self) -> str | None:
         """Compute and write the outputs from the current inputs; on failure write nothing, return why."""

@@ -7,6 +7,11 @@ With h, g, m, n positive odd and 2 > h/g > 1, m > n, every power below is real a
 ``e^(h/g)``, ``e^(mh/ng)``, ``e_dot^(h/g)`` and ``e_dot^(2-h/g)`` are odd roots (sign kept), while the
 derivative factors ``e^(h/g-1)`` (Q2), ``e^(mh/ng-1)`` (Q3) and ``e_dot^(h/g-1)`` (Q1) have even numerators
 and are ``|x|^p`` with p > 0.
+
+:func:`channel_law` is all the FMU runs: it evaluates the surface (12), the switching s/(|s|+sigma) and the
+law's bracket inline. The readable forms (``sliding_surface``, ``surface_rate`` of Theorem 1, ``switching``,
+and the law written with the real odd powers) are in ``tests/reference/surfaces.py``, which the tests hold
+:func:`channel_law` to.
 """
 
 from __future__ import annotations
@@ -64,41 +69,6 @@ def surface_gains(law: int, alpha: float, beta: float, gamma: float, h: int, g: 
         k_q3=beta * gamma_eff * m / n,
         k_reach=h / (beta * g),
     )
-
-
-def sliding_surface(e: float, e_dot: float, sg: SurfaceGains) -> float:
-    """Sliding variable s of eq. (12), or of eq. (11) when alpha = gamma = 0.
-
-    s = e + gamma e^(mh/ng) + alpha e^(h/g) + (1/beta) e_dot^(h/g), with e, e_dot the scaled tracking error
-    and its rate (floats).
-    """
-    ae = abs(e)
-    return (
-        e
-        + copysign(sg.gamma * ae**sg.q, e)
-        + copysign(sg.alpha * ae**sg.p, e)
-        + copysign(sg.inv_beta * abs(e_dot) ** sg.p, e_dot)
-    )
-
-
-def surface_rate(e: float, e_dot: float, e_ddot: float, sg: SurfaceGains) -> float:
-    """ds/dt along a trajectory, as in the proof of Theorem 1.
-
-    ds/dt = e_dot + gamma (mh/ng) Q3 e_dot + alpha (h/g) Q2 e_dot + (h/(beta g)) Q1 e_ddot, with e, e_dot,
-    e_ddot the scaled error and its first two time derivatives (floats).
-    """
-    ae = abs(e)
-    q2 = ae ** (sg.p - 1.0)
-    q3 = ae ** (sg.q - 1.0)
-    q1 = abs(e_dot) ** (sg.p - 1.0)
-    return e_dot * (1.0 + sg.gamma * sg.q * q3 + sg.alpha * sg.p * q2) + sg.k_reach * q1 * e_ddot
-
-
-def switching(s: float, sigma: float) -> float:
-    """Continuous switching s/(|s| + sigma) of Sect. 4 replacing sgn(s); sigma = 0 gives sgn(s)."""
-    if sigma > 0.0:
-        return s / (abs(s) + sigma)
-    return float((s > 0.0) - (s < 0.0))
 
 
 def channel_law(e: float, e_dot: float, epsilon: float, sigma: float, sg: SurfaceGains) -> tuple[float, float]:

@@ -11,7 +11,9 @@ control acceleration from the controller [rad/s^2] and x3 = D = F x2 + d the lum
 
 Inputs are held over a communication step (zero-order hold) and the observer is integrated with RK4 sub-steps
 no longer than ``max_substep``, so the result depends on the communication step only through that hold.
-Plain Python floats: the numpy version of this is ~10x slower (``/work/shared/feasibility.md``).
+Plain Python floats: the numpy version of this is ~10x slower (``docs/prototype.md``). fal and the
+derivatives are inlined into the unrolled RK4 of :func:`rk4_channel`; ``tests/reference/observer.py`` keeps
+them as functions (and a generic RK4) and ``tests/unit/test_eso.py`` checks the two agree.
 """
 
 from __future__ import annotations
@@ -42,7 +44,7 @@ class EsoGains:
 
 
 def eso_gains(p: EsoParams) -> EsoGains:
-    """Precompute the constants of :func:`eso_derivatives` from checked parameters."""
+    """Precompute the constants of the observer (17) from checked parameters."""
     return EsoGains(
         p.beta1,
         p.beta2,
@@ -57,29 +59,17 @@ def eso_gains(p: EsoParams) -> EsoGains:
     )
 
 
-def eso_derivatives(z1: float, z2: float, z3: float, y: float, a: float, g: EsoGains) -> Vec3:
-    """(z1', z2', z3') of one channel [rad/s, rad/s^2, rad/s^3]; fal inlined (same as :func:`fal.fal`)."""
-    e = z1 - y
-    ae = abs(e)
-    f2 = e * g.lin2 if ae <= g.delta2 else copysign(ae**g.alpha2, e)
-    f3 = e * g.lin3 if ae <= g.delta3 else copysign(ae**g.alpha3, e)
-    return z2 - g.beta1 * e, z3 - g.beta2 * f2 + a, -g.beta3 * f3
-
-
 def substeps(h: float, max_substep: float) -> int:
     """Number of equal sub-steps no longer than ``max_substep`` in a communication step h [s] (at least 1)."""
     # the 1e-9 keeps h = 1e-3 with max_substep = 1e-3 at one sub-step despite rounding in h / max_substep
     return max(1, math.ceil(h / max_substep - 1e-9))
 
 
-def step_channel(z: Vec3, y: float, a: float, h: float, g: EsoGains) -> Vec3:
-    """Advance one channel's (z1, z2, z3) over h [s], y and a held, in RK4 sub-steps <= g.max_substep."""
-    n = substeps(h, g.max_substep)
-    return _rk4_channel(z, y, a, n, h / n, g)
+def rk4_channel(z: Vec3, y: float, a: float, n: int, dt: float, g: EsoGains) -> Vec3:
+    """Advance one channel's (z1, z2, z3) by ``n`` RK4 sub-steps of ``dt`` [s], y [rad] and a [rad/s^2] held.
 
-
-def _rk4_channel(z: Vec3, y: float, a: float, n: int, dt: float, g: EsoGains) -> Vec3:
-    """``n`` RK4 sub-steps of ``dt`` [s] with :func:`eso_derivatives` inlined (same operations, same order)."""
+    Observer (17) and fal inlined and unrolled (``tests/reference/observer.py`` has them as functions).
+    """
     b1, b2, b3, al2, al3, d2, d3, lin2, lin3 = (
         g.beta1, g.beta2, g.beta3, g.alpha2, g.alpha3, g.delta2, g.delta3, g.lin2, g.lin3,
     )  # fmt: skip
@@ -125,5 +115,5 @@ def step_observer(z: list[Vec3], y: Vec3, a: Vec3, h: float, g: EsoGains) -> lis
     """Advance the three channels (roll, pitch, yaw) over one communication step h [s]; new state."""
     n = substeps(h, g.max_substep)
     dt = h / n
-    return [_rk4_channel(z[0], y[0], a[0], n, dt, g), _rk4_channel(z[1], y[1], a[1], n, dt, g),
-            _rk4_channel(z[2], y[2], a[2], n, dt, g)]  # fmt: skip
+    return [rk4_channel(z[0], y[0], a[0], n, dt, g), rk4_channel(z[1], y[1], a[1], n, dt, g),
+            rk4_channel(z[2], y[2], a[2], n, dt, g)]  # fmt: skip

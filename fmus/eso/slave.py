@@ -5,22 +5,9 @@ Staged by ``fmus/build.py`` as ``ifntsm_eso_slave.py`` next to the bundled ``ifn
 
 from __future__ import annotations
 
-import dataclasses
-
-from ifntsm_eso.fmi_support import (
-    FastRealAccess,
-    Var,
-    check_finite,
-    guard_hook,
-    log_error,
-    parameter_vars,
-    params_from_slave,
-    raise_if_problems,
-    register_variables,
-)
+from ifntsm_eso.fmi_support import SlaveBase, Var, check_finite, guard_hook, log_error, parameter_vars
 from ifntsm_eso.observer import eso_gains, initial_state, step_observer
 from ifntsm_eso.params import EsoParams, check_params
-from pythonfmu import Fmi2Slave
 
 _AXES = ("phi", "theta", "psi")
 _AXIS_NAME = {"phi": "roll", "theta": "pitch", "psi": "yaw"}
@@ -46,7 +33,7 @@ _IN = tuple(v.name for v in INPUTS)
 _STATE_KEY = "eso_z"
 
 
-class NonlinearEso(FastRealAccess, Fmi2Slave):
+class NonlinearEso(SlaveBase):
     """Han's third-order nonlinear extended state observer per attitude channel (eqs. 16-17), RK4 sub-steps.
 
     The outputs are observer states (no direct feedthrough): after ``do_step(t, h)`` they hold z(t + h),
@@ -54,15 +41,14 @@ class NonlinearEso(FastRealAccess, Fmi2Slave):
     angle, z2 = z3 = 0.
     """
 
+    COMPONENT = "eso"
+    PARAMS = EsoParams
     VARIABLES: list[Var] = parameter_vars(EsoParams) + INPUTS + OUTPUTS
+    HIDDEN_KEYS = (_STATE_KEY,)
+    check_params = staticmethod(check_params)
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
-        for f in dataclasses.fields(EsoParams):
-            setattr(self, f.name, f.default)
-        for v in INPUTS + OUTPUTS:
-            setattr(self, v.name, 0.0)
-        register_variables(self, self.VARIABLES)
         self._gains = None
         self._z = initial_state((0.0, 0.0, 0.0))
 
@@ -81,12 +67,7 @@ class NonlinearEso(FastRealAccess, Fmi2Slave):
     @guard_hook
     def exit_initialization_mode(self):
         self.__dict__.pop("get_real", None)  # back to the class's (fast) get_real for the run
-        params = params_from_slave(self, EsoParams)
-        problems = check_params(params)
-        if problems:
-            log_error(self, "eso: invalid parameters: " + "; ".join(problems))
-        raise_if_problems("eso", problems)
-        self._gains = eso_gains(params)
+        self._gains = eso_gains(self.checked_params())
         self._z = initial_state((self.phi, self.theta, self.psi))
         self._write_outputs()
 
@@ -119,18 +100,11 @@ class NonlinearEso(FastRealAccess, Fmi2Slave):
         self.theta_hat, self.theta_dot_hat, self.D_hat_theta = z_theta
         self.psi_hat, self.psi_dot_hat, self.D_hat_psi = z_psi
 
-    @guard_hook
-    def _get_fmu_state(self):
-        state = super()._get_fmu_state()
-        state[_STATE_KEY] = [list(zc) for zc in self._z]
-        return state
+    def hidden_state(self) -> dict:
+        return {_STATE_KEY: [list(zc) for zc in self._z]}
 
-    @guard_hook
-    def _set_fmu_state(self, state):
-        state = dict(state)
-        z = state.pop(_STATE_KEY)
-        super()._set_fmu_state(state)
-        self._z = [tuple(float(v) for v in zc) for zc in z]
+    def restore_hidden_state(self, hidden: dict) -> None:
+        self._z = [tuple(float(v) for v in zc) for zc in hidden[_STATE_KEY]]
         if self._gains is not None:  # parameters are part of the state: derive the gains from the restored ones
-            self._gains = eso_gains(params_from_slave(self, EsoParams))
+            self._gains = eso_gains(self.current_params())
         self._write_outputs()

@@ -1,14 +1,17 @@
 """Aerodynamic coefficients of the BWB: lift, drag polar, side force, moments, surface effectiveness.
 
-Conventions (``aircraft-data.md``): body axes x forward, y right, z down; moments about the body-axes origin
+Conventions (``docs/aircraft-data.md``): body axes x forward, y right, z down; moments about the body-axes origin
 (the nominal CG) with reference lengths b, c_A, b; rates nondimensionalised as p b/2V, q c_A/2V, r b/2V.
 Surfaces, in the order used everywhere (``SURFACES``): inner elevon left/right, outer elevon left/right, split
 drag rudder left/right. Elevons are positive trailing edge down; the pair's symmetric delta_e = (dL+dR)/2 and
 differential delta_a = (dL-dR)/2 carry the table's derivatives, so each surface gets half of them. A split
 drag rudder's effect depends on its opening |d|; delta_r = |d_left| - |d_right| > 0 yaws the nose left.
 
-All functions take and return plain floats (the per-step hot path); ``effectiveness_matrix`` uses numpy and is
-for initialisation only.
+This module holds the coefficients in the form the runtime uses (:class:`AeroConstants`) and the allocator's
+effectiveness matrix (numpy, initialisation only). The coefficient formulas themselves run inlined where they
+are used, ``dynamics.derivatives``, ``allocation.allocate_moments`` and ``model.outputs`` (the per-step hot
+path); their readable forms are in ``tests/reference/plant.py`` (``aero_coefficients``,
+``bare_moment_coefficients``, ``surface_moment_coefficients``), which the tests hold the inlined code to.
 """
 
 from __future__ import annotations
@@ -69,54 +72,6 @@ def make_aero_constants(p: AircraftParams, moment_scale: float = 1.0) -> AeroCon
         0.5 * p.Cl_delta_ie, 0.5 * p.Cl_delta_oe, 0.5 * p.Cn_delta_ie, 0.5 * p.Cn_delta_oe,
         p.Cl_delta_dr, p.Cn_delta_dr, p.CD_delta_dr, moment_scale,
     )  # fmt: skip
-
-
-def bare_moment_coefficients(alpha, beta, p_hat, q_hat, r_hat, a: AeroConstants) -> tuple[float, ...]:
-    """Bare-airframe (surfaces at zero) moment coefficients (Cl, Cm, Cn), times ``a.moment_scale``.
-
-    alpha, beta [rad]; p_hat = p b/2V, q_hat = q c_A/2V, r_hat = r b/2V [rad].
-    """
-    k = a.moment_scale
-    return (
-        k * (a.Cl_beta * beta + a.Cl_p * p_hat + a.Cl_r * r_hat),
-        k * (a.Cm_0 + a.Cm_alpha * alpha + a.Cm_q * q_hat),
-        k * (a.Cn_beta * beta + a.Cn_p * p_hat + a.Cn_r * r_hat),
-    )
-
-
-def surface_moment_coefficients(d, a: AeroConstants) -> tuple[float, float, float]:
-    """Moment coefficients (Cl, Cm, Cn) of the six surfaces ``d`` [rad] (``SURFACES``), times moment_scale."""
-    ie_l, ie_r, oe_l, oe_r, dr_l, dr_r = d
-    dr = abs(dr_l) - abs(dr_r)
-    k = a.moment_scale
-    return (
-        k * (a.Cl_ie * (ie_l - ie_r) + a.Cl_oe * (oe_l - oe_r) + a.Cl_dr * dr),
-        k * (a.Cm_ie * (ie_l + ie_r) + a.Cm_oe * (oe_l + oe_r)),
-        k * (a.Cn_ie * (ie_l - ie_r) + a.Cn_oe * (oe_l - oe_r) + a.Cn_dr * dr),
-    )
-
-
-def aero_coefficients(alpha, beta, p_hat, q_hat, r_hat, d, a: AeroConstants):
-    """All six coefficients (C_L, C_D, C_Y, Cl, Cm, Cn) at one state; moments include ``a.moment_scale``.
-
-    C_L = C_L0 + C_Lalpha alpha + C_Lq q_hat + sum C_L,i d_i;
-    C_D = C_D0 + K_D C_L^2 + CD_dr (|d_drl| + |d_drr|);  C_Y = CY_beta beta + CY_p p_hat + CY_r r_hat;
-    moments = bare + surfaces (the two functions above, inlined for speed: a unit test keeps them equal).
-    """
-    (_, _, _, C_L0, C_Lalpha, C_Lq, C_D0, K_D, CY_beta, CY_p, CY_r, Cl_beta, Cl_p, Cl_r, Cm_0, Cm_alpha, Cm_q,
-     Cn_beta, Cn_p, Cn_r, CL_ie, CL_oe, Cm_ie, Cm_oe, Cl_ie, Cl_oe, Cn_ie, Cn_oe, Cl_dr, Cn_dr, CD_dr, k) = a
-    ie_l, ie_r, oe_l, oe_r, dr_l, dr_r = d
-    sym_ie, sym_oe = ie_l + ie_r, oe_l + oe_r
-    dif_ie, dif_oe = ie_l - ie_r, oe_l - oe_r
-    open_l, open_r = abs(dr_l), abs(dr_r)
-    dr = open_l - open_r
-    CL = C_L0 + C_Lalpha * alpha + C_Lq * q_hat + CL_ie * sym_ie + CL_oe * sym_oe
-    CD = C_D0 + K_D * CL * CL + CD_dr * (open_l + open_r)
-    CY = CY_beta * beta + CY_p * p_hat + CY_r * r_hat
-    Cl = k * (Cl_beta * beta + Cl_p * p_hat + Cl_r * r_hat + Cl_ie * dif_ie + Cl_oe * dif_oe + Cl_dr * dr)
-    Cm = k * (Cm_0 + Cm_alpha * alpha + Cm_q * q_hat + Cm_ie * sym_ie + Cm_oe * sym_oe)
-    Cn = k * (Cn_beta * beta + Cn_p * p_hat + Cn_r * r_hat + Cn_ie * dif_ie + Cn_oe * dif_oe + Cn_dr * dr)
-    return CL, CD, CY, Cl, Cm, Cn
 
 
 def effectiveness_matrix(a: AeroConstants):

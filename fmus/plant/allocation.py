@@ -132,7 +132,8 @@ def allocate_moments(moment_cmd, x, d_now, tab: AllocatorTables, h: float) -> tu
     """
     if not tab.aero_on:
         return surfaces_from_virtual(tab.v_trim)
-    # dynamics.air_data and aero.bare_moment_coefficients inlined (hot path), same operations in the same order
+    # air data and bare-airframe moment inlined (hot path): tests/reference/plant.py's allocate_composed has them
+    # as functions (air_data, bare_moment_coefficients), the same operations in the same order
     (S, b, c_A, _, _, _, _, _, _, _, _, Cl_beta, Cl_p, Cl_r, Cm_0, Cm_alpha, Cm_q, Cn_beta, Cn_p, Cn_r,
      _, _, _, _, _, _, _, _, _, _, _, ks) = tab.aero  # fmt: skip
     u, v, w = x[0], x[1], x[2]
@@ -159,7 +160,7 @@ def _redistribute(e1, e2, e3, lo, hi, tab: AllocatorTables) -> list[float]:
     """Redistributed weighted pseudo-inverse: fix violators at their bound, re-solve with the rest.
 
     The first pass (all five controls free) is unrolled: when it violates no bound, which is most steps, its
-    result is the answer (the same operations as :func:`_redistribute_passes`, which handles the rest).
+    result is the answer (the same operations as :func:`redistribute_passes`, which handles the rest).
     """
     (r0, r1, r2, r3, r4), (t0, t1, t2, t3, t4) = tab.pinv[_ALL_FREE], tab.v_trim
     v0 = t0 + r0[0] * e1 + r0[1] * e2 + r0[2] * e3
@@ -171,14 +172,35 @@ def _redistribute(e1, e2, e3, lo, hi, tab: AllocatorTables) -> list[float]:
     hi0, hi1, hi2, hi3, hi4 = hi
     if lo0 <= v0 <= hi0 and lo1 <= v1 <= hi1 and lo2 <= v2 <= hi2 and lo3 <= v3 <= hi3 and lo4 <= v4 <= hi4:
         return [v0, v1, v2, v3, v4]
-    return _redistribute_passes(e1, e2, e3, lo, hi, tab)
+    return redistribute_passes(e1, e2, e3, lo, hi, tab)
 
 
 _ALL_FREE = 2**N_VIRTUAL - 1  # bitmask of the free virtual controls: all five
 
 
-def _redistribute_passes(e1, e2, e3, lo, hi, tab: AllocatorTables) -> list[float]:
-    """The general redistribution, from the first pass on (at most 5 passes)."""
+def redistribute_passes(e1, e2, e3, lo, hi, tab: AllocatorTables) -> list[float]:
+    """Redistributed weighted pseudo-inverse, step 4 of the module docstring, from the first pass on.
+
+    Each pass solves v = v_trim + P_free e over the free virtual controls, fixes every violator at its
+    bound, removes what that fixed control delivers from e and re-solves with the rest (at most
+    ``N_VIRTUAL`` = 5 passes). ``allocate_moments`` calls it through ``_redistribute`` when the unrolled first
+    pass violates a bound.
+
+    Parameters
+    ----------
+    e1, e2, e3 : float
+        Angular acceleration the changes from trim must deliver, per Pa of dynamic pressure
+        (a_needed / Q - A v_trim) [rad/s^2/Pa].
+    lo, hi : sequence of 5 floats
+        Lower and upper bounds of the virtual controls [rad] (``allocation_bounds``).
+    tab : AllocatorTables
+        The allocator (``make_allocator``): pseudo-inverses per free subset, A, v_trim.
+
+    Returns
+    -------
+    list of 5 floats
+        Virtual controls (ie_l, ie_r, oe_l, oe_r, delta_r) [rad], each within [lo, hi].
+    """
     A1, A2, A3 = tab.A
     vt = tab.v_trim
     v = list(vt)

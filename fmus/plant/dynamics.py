@@ -1,5 +1,6 @@
-"""Rigid-body dynamics of eq. (1) with the CG-offset matrix D, Euler kinematics of eq. (6), and the lumped
-disturbance D(t) of eq. (16).
+"""Rigid-body dynamics of eq. (1) with the CG-offset matrix D and Euler kinematics of eq. (6).
+
+The lumped disturbance D(t) of eq. (16) is an output, computed in ``model.outputs``.
 
 State vector ``x`` (12 floats): u, v, w [m/s] (velocity of the body-axes origin O, body axes), p, q, r
 [rad/s], phi, theta, psi [rad] (Z-Y-X Euler angles), x_N, y_E [m] (north/east position of O), h [m]
@@ -22,19 +23,14 @@ from __future__ import annotations
 import math
 from typing import NamedTuple
 
-from .aero import (
-    AeroConstants,
-    aero_coefficients,
-    bare_moment_coefficients,
-    make_aero_constants,
-    surface_moment_coefficients,
-)
+from .aero import AeroConstants, make_aero_constants
 from .atmosphere import density
+from .kinematics import euler_rates
 from .params import AircraftParams, inertia_tensor
 
 STATE_NAMES = ("u", "v", "w", "p", "q", "r", "phi", "theta", "psi", "x_N", "y_E", "h")
 
-_sin, _cos, _tan, _sqrt, _atan2, _asin = math.sin, math.cos, math.tan, math.sqrt, math.atan2, math.asin
+_sin, _cos, _sqrt, _atan2, _asin = math.sin, math.cos, math.sqrt, math.atan2, math.asin
 
 
 class DynamicsConstants(NamedTuple):
@@ -86,44 +82,6 @@ def _as_tuples(a) -> tuple[tuple[float, ...], ...]:
     return tuple(tuple(float(v) for v in row) for row in a)
 
 
-def forces_moments(x, d, k: DynamicsConstants) -> tuple[float, float, float, float, float, float]:
-    """External force F (body axes, N) and moment M_O about the body-axes origin (N.m): aero, thrust, gravity.
-
-    Aerodynamic force: drag along -V, lift normal to V in the body x-z plane, side force along body y.
-    """
-    u, v, w, p, q, r, phi, theta = x[0], x[1], x[2], x[3], x[4], x[5], x[6], x[7]
-    Fx = k.thrust
-    Fy = Fz = L = M = N = 0.0
-    if k.aero_on:
-        a = k.aero
-        vxz2 = u * u + w * w
-        V2 = vxz2 + v * v
-        V = _sqrt(V2)
-        vxz = _sqrt(vxz2)
-        half = 0.5 / V
-        CL, CD, CY, Cl, Cm, Cn = aero_coefficients(
-            _atan2(w, u), _asin(v / V), p * a.b * half, q * a.c_A * half, r * a.b * half, d, a
-        )
-        QS = 0.5 * density(x[11]) * V2 * a.S
-        ca, sa, cb, sb = u / vxz, w / vxz, vxz / V, v / V
-        Fx += QS * (CL * sa - CD * ca * cb)
-        Fy = QS * (CY - CD * sb)
-        Fz = QS * (-CL * ca - CD * sa * cb)
-        L, M, N = QS * a.b * Cl, QS * a.c_A * Cm, QS * a.b * Cn
-    if k.g:
-        mg = k.m * k.g
-        cth = _cos(theta)
-        gx, gy, gz = -mg * _sin(theta), mg * _sin(phi) * cth, mg * _cos(phi) * cth
-        Fx += gx
-        Fy += gy
-        Fz += gz
-        dx, dy, dz = k.r_cg
-        L += dy * gz - dz * gy
-        M += dz * gx - dx * gz
-        N += dx * gy - dy * gx
-    return Fx, Fy, Fz, L, M, N
-
-
 def derivatives(t: float, x, d, k: DynamicsConstants) -> tuple[float, ...]:
     """State derivative of eq. (1) (translation and rotation coupled through D) and eq. (6) (Euler angles).
 
@@ -145,10 +103,11 @@ def derivatives(t: float, x, d, k: DynamicsConstants) -> tuple[float, ...]:
 
     Notes
     -----
-    The per-step hot path (4 evaluations per RK4 substep): ``forces_moments`` and ``aero.aero_coefficients``
-    are inlined and the 6x6 product unrolled, with the same floating-point operations in the same order (the
-    golden trajectory test pins that); tests compare this function with eq. (1) evaluated from
-    ``forces_moments`` to keep them equal.
+    The per-step hot path (4 evaluations per RK4 substep): the forces and moments (aerodynamic coefficients,
+    thrust, gravity at the true CG) are inlined and the 6x6 product unrolled; the Euler rates come from
+    ``kinematics.euler_rates`` (eq. 6). ``tests/reference/plant.py`` composes the same physics from separate
+    functions (``forces_moments``, ``aero_coefficients``) and the unit tests hold this function to it and to
+    eq. (1) as printed.
     """
     u, v, w, p, q, r, phi, theta, psi, _, _, h = x
     m, g, thrust, (dx, dy, dz), inertia, _, mass_matrix_inv, a, aero_on = k
@@ -207,8 +166,8 @@ def derivatives(t: float, x, d, k: DynamicsConstants) -> tuple[float, ...]:
     f5 = N - (p * Hy - q * Hx) - (u * Py - v * Px)
     c0, c1, c2, c3, c4, c5 = mass_matrix_inv
     spsi, cpsi = _sin(psi), _cos(psi)
-    qs_rc = q * sphi + r * cphi
-    # accelerations M^-1 f (eq. 1), Euler rates X_dot = P_X^-1 omega (eq. 6), position of O (body -> NED)
+    phi_dot, theta_dot, psi_dot = euler_rates(sphi, cphi, sth, cth, p, q, r)  # X_dot = P_X^-1 omega, eq. (6)
+    # accelerations M^-1 f (eq. 1), Euler rates, position of O (body -> NED)
     return (
         c0[0] * f0 + c0[1] * f1 + c0[2] * f2 + c0[3] * f3 + c0[4] * f4 + c0[5] * f5,
         c1[0] * f0 + c1[1] * f1 + c1[2] * f2 + c1[3] * f3 + c1[4] * f4 + c1[5] * f5,
@@ -216,76 +175,10 @@ def derivatives(t: float, x, d, k: DynamicsConstants) -> tuple[float, ...]:
         c3[0] * f0 + c3[1] * f1 + c3[2] * f2 + c3[3] * f3 + c3[4] * f4 + c3[5] * f5,
         c4[0] * f0 + c4[1] * f1 + c4[2] * f2 + c4[3] * f3 + c4[4] * f4 + c4[5] * f5,
         c5[0] * f0 + c5[1] * f1 + c5[2] * f2 + c5[3] * f3 + c5[4] * f4 + c5[5] * f5,
-        p + qs_rc * sth / cth,
-        q * cphi - r * sphi,
-        qs_rc / cth,
+        phi_dot,
+        theta_dot,
+        psi_dot,
         u * cth * cpsi + v * (sphi * sth * cpsi - cphi * spsi) + w * (cphi * sth * cpsi + sphi * spsi),
         u * cth * spsi + v * (sphi * sth * spsi + cphi * cpsi) + w * (cphi * sth * spsi - sphi * cpsi),
         u * sth - v * sphi * cth - w * cphi * cth,
     )
-
-
-def air_data(x) -> tuple[float, float, float, float]:
-    """Airspeed V [m/s], angle of attack alpha and sideslip beta [rad], dynamic pressure Q [Pa] (no wind)."""
-    u, v, w = x[0], x[1], x[2]
-    V2 = u * u + v * v + w * w
-    V = _sqrt(V2)
-    return V, _atan2(w, u), _asin(v / V), 0.5 * density(x[11]) * V2
-
-
-def aero_moments(x, d, a: AeroConstants) -> tuple[tuple[float, float, float], tuple[float, float, float]]:
-    """Bare-airframe and surface moments [N.m] about O at state ``x``, deflections ``d``: ((L, M, N),) * 2.
-
-    With the nominal constants this is the allocator's model; with the true ones, L_ctrl etc. of the FMU.
-    """
-    V, alpha, beta, Q = air_data(x)
-    half = 0.5 / V
-    bare = bare_moment_coefficients(alpha, beta, x[3] * a.b * half, x[4] * a.c_A * half, x[5] * a.b * half, a)
-    surf = surface_moment_coefficients(d, a)
-    Sb, Sc = Q * a.S * a.b, Q * a.S * a.c_A
-    return (Sb * bare[0], Sc * bare[1], Sb * bare[2]), (Sb * surf[0], Sc * surf[1], Sb * surf[2])
-
-
-def euler_rates(phi: float, theta: float, p: float, q: float, r: float) -> tuple[float, float, float]:
-    """X_dot = P_X^-1 omega_b, eq. (6): (phi_dot, theta_dot, psi_dot) [rad/s]; singular at |theta| = 90."""
-    sphi, cphi, cth = _sin(phi), _cos(phi), _cos(theta)
-    qs_rc = q * sphi + r * cphi
-    return p + qs_rc * _tan(theta), q * cphi - r * sphi, qs_rc / cth
-
-
-def euler_matrix(phi: float, theta: float) -> list[list[float]]:
-    """P_X of eq. (6), shape (3, 3): omega_b = P_X X_dot."""
-    sphi, cphi, sth, cth = _sin(phi), _cos(phi), _sin(theta), _cos(theta)
-    return [[1.0, 0.0, -sth], [0.0, cphi, cth * sphi], [0.0, -sphi, cth * cphi]]
-
-
-def euler_accelerations(phi, theta, phi_dot, theta_dot, psi_dot, omega_dot) -> tuple[float, float, float]:
-    """X_ddot = P_X^-1 (omega_dot - P_X_dot X_dot), from differentiating eq. (6) [rad/s^2]."""
-    sphi, cphi, sth, cth = _sin(phi), _cos(phi), _sin(theta), _cos(theta)
-    # P_X_dot X_dot
-    b1 = -cth * theta_dot * psi_dot
-    b2 = -sphi * phi_dot * theta_dot + (cth * cphi * phi_dot - sth * sphi * theta_dot) * psi_dot
-    b3 = -cphi * phi_dot * theta_dot - (cth * sphi * phi_dot + sth * cphi * theta_dot) * psi_dot
-    return _solve_euler(sphi, cphi, sth, cth, omega_dot[0] - b1, omega_dot[1] - b2, omega_dot[2] - b3)
-
-
-def _solve_euler(sphi, cphi, sth, cth, a1, a2, a3) -> tuple[float, float, float]:
-    """P_X^-1 (a1, a2, a3) without forming the inverse (eq. 6)."""
-    s = a2 * sphi + a3 * cphi
-    return a1 + s * sth / cth, a2 * cphi - a3 * sphi, s / cth
-
-
-def lumped_disturbance(x, X_ddot, moment_nominal, inertia_inv_nominal) -> tuple[float, float, float]:
-    """True lumped disturbance D = X_ddot - B U, eq. (16), with B = (I_nom P_X)^-1 (eq. 8) [rad/s^2].
-
-    ``moment_nominal`` is U: the total moment of the *nominal* model (what the allocator and a flight computer
-    know), here evaluated at the measured surface positions (``feasibility.md``: U_ach, not U_cmd).
-    """
-    (j11, j12, j13), (j21, j22, j23), (j31, j32, j33) = inertia_inv_nominal
-    U1, U2, U3 = moment_nominal
-    w1 = j11 * U1 + j12 * U2 + j13 * U3
-    w2 = j21 * U1 + j22 * U2 + j23 * U3
-    w3 = j31 * U1 + j32 * U2 + j33 * U3
-    phi, theta = x[6], x[7]
-    b1, b2, b3 = _solve_euler(_sin(phi), _cos(phi), _sin(theta), _cos(theta), w1, w2, w3)
-    return X_ddot[0] - b1, X_ddot[1] - b2, X_ddot[2] - b3

@@ -31,6 +31,7 @@ from .dynamics import (
     derivatives,
     make_dynamics_constants,
 )
+from .kinematics import euler_rates, rate_product
 from .params import AircraftParams, check_params
 from .trim import TrimResult, trim_aircraft, trim_state
 
@@ -251,8 +252,10 @@ def outputs(model: PlantModel, state: PlantState, t: float, rates: Rates | None 
     measured deflections [N.m] (= the command while no surface lags or saturates). D_phi.. : true lumped
     disturbance D = X_ddot - B_nom U_ach, eq. (16) [rad/s^2].
 
-    Runs every step: ``dynamics.euler_accelerations``, ``dynamics.air_data``, the two ``aero`` moment functions
-    and ``dynamics.lumped_disturbance`` are inlined with the same operations in the same order
+    Runs every step, so the Euler accelerations, air data, moment coefficients and lumped disturbance are
+    inlined: ``tests/reference/plant.py`` has them as separate functions (``euler_accelerations``,
+    ``air_data``, ``bare_moment_coefficients``, ``surface_moment_coefficients``, ``lumped_disturbance``) and
+    composes them in ``outputs_composed``, the same operations in the same order
     (``tests/integration/test_golden_trajectory.py`` checks that bit for bit).
     """
     x, d = state.x, state.delta
@@ -264,12 +267,8 @@ def outputs(model: PlantModel, state: PlantState, t: float, rates: Rates | None 
     phi_dot, theta_dot, psi_dot = xd[6], xd[7], xd[8]
     sphi, cphi, sth, cth = _sin(phi), _cos(phi), _sin(theta), _cos(theta)
     # X_ddot = P_X^-1 (omega_dot - P_X_dot X_dot), from differentiating eq. (6)
-    b1 = -cth * theta_dot * psi_dot
-    b2 = -sphi * phi_dot * theta_dot + (cth * cphi * phi_dot - sth * sphi * theta_dot) * psi_dot
-    b3 = -cphi * phi_dot * theta_dot - (cth * sphi * phi_dot + sth * cphi * theta_dot) * psi_dot
-    a1, a2, a3 = xd[3] - b1, xd[4] - b2, xd[5] - b3
-    s = a2 * sphi + a3 * cphi
-    X1, X2, X3 = a1 + s * sth / cth, a2 * cphi - a3 * sphi, s / cth
+    b1, b2, b3 = rate_product(sphi, cphi, sth, cth, phi_dot, theta_dot, psi_dot)
+    X1, X2, X3 = euler_rates(sphi, cphi, sth, cth, xd[3] - b1, xd[4] - b2, xd[5] - b3)
     V2 = u * u + v * v + w * w
     V = _sqrt(V2)
     alpha, beta, Q = _atan2(w, u), _asin(v / V), 0.5 * density(h) * V2
@@ -298,17 +297,11 @@ def outputs(model: PlantModel, state: PlantState, t: float, rates: Rates | None 
     w1 = j11 * U1 + j12 * U2 + j13 * U3
     w2 = j21 * U1 + j22 * U2 + j23 * U3
     w3 = j31 * U1 + j32 * U2 + j33 * U3
-    s = w2 * sphi + w3 * cphi
+    B1, B2, B3 = euler_rates(sphi, cphi, sth, cth, w1, w2, w3)
     return (
         phi, theta, psi, p, q, r, phi_dot, theta_dot, psi_dot, u, v, w, V, alpha, beta, h,
-        *d, *ctrl, U1, U2, U3, X1 - (w1 + s * sth / cth), X2 - (w2 * cphi - w3 * sphi), X3 - s / cth,
-        nominal.thrust, model.trim.delta_e,
+        *d, *ctrl, U1, U2, U3, X1 - B1, X2 - B2, X3 - B3, nominal.thrust, model.trim.delta_e,
     )  # fmt: skip
-
-
-def outputs_dict(model: PlantModel, state: PlantState, t: float) -> dict[str, float]:
-    """``outputs`` as a name -> value dict."""
-    return dict(zip(OUTPUT_NAMES, outputs(model, state, t), strict=True))
 
 
 def simulate(model: PlantModel, t_end: float, dt: float, command_fn=None, t0: float = 0.0, state=None):

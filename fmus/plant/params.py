@@ -1,7 +1,7 @@
 """Parameters of the BWB aircraft plant: one frozen dataclass, every field an FMU parameter.
 
 Provenance is in each field's description: "Table 1"/"Table 2" are the paper's tables, "aircraft-data" is
-``/work/shared/aircraft-data.md`` (a vortex-lattice/DATCOM *estimate*: the paper gives no moment derivatives).
+``docs/aircraft-data.md`` (a vortex-lattice/DATCOM *estimate*: the paper gives no moment derivatives).
 Angles are in rad, rates in rad/s; derivatives are per rad of angle or of nondimensional rate
 (p b/2V, q c_A/2V, r b/2V). Body axes: x forward, y right, z down.
 """

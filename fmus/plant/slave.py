@@ -7,18 +7,8 @@ Staged by ``fmus.build`` as ``ifntsm_plant_slave.py`` next to the core package `
 from __future__ import annotations
 
 import math
-from dataclasses import fields
 
-from ifntsm_plant.fmi_support import (
-    FastRealAccess,
-    Var,
-    guard_hook,
-    log_error,
-    parameter_vars,
-    params_from_slave,
-    raise_if_problems,
-    register_variables,
-)
+from ifntsm_plant.fmi_support import SlaveBase, Var, guard_hook, log_error, parameter_vars
 from ifntsm_plant.model import (
     OUTPUT_NAMES,
     DomainError,
@@ -31,7 +21,6 @@ from ifntsm_plant.model import (
 )
 from ifntsm_plant.params import AircraftParams, check_params
 from ifntsm_plant.trim import TrimError
-from pythonfmu import Fmi2Slave
 from pythonfmu.enums import Fmi2Status
 
 _SURFACE_TEXT = {
@@ -91,7 +80,7 @@ for _s, _t in _SURFACE_TEXT.items():
 OUTPUTS = [Var(n, "output", *_OUTPUT_INFO[n]) for n in OUTPUT_NAMES]
 _STATE_KEY = "_plant_state"
 
-class BwbAircraft(FastRealAccess, Fmi2Slave):
+class BwbAircraft(SlaveBase):
     """6-DoF blended-wing-body aircraft (eq. 1 with CG offset) with aerodynamics, actuators, control
     allocation, trim and uncertainty injection, after 'Robust IFNTSM-ESO Control Design for Aircraft Subject
     to Parameter Uncertainties'.
@@ -101,30 +90,24 @@ class BwbAircraft(FastRealAccess, Fmi2Slave):
     """
 
     author = "ifntsm-cosim developers"
+    COMPONENT = "plant"
+    PARAMS = AircraftParams
     VARIABLES = parameter_vars(AircraftParams) + INPUTS + OUTPUTS
+    HIDDEN_KEYS = (_STATE_KEY,)
+    check_params = staticmethod(check_params)
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
-        defaults = AircraftParams()
-        for f in fields(AircraftParams):
-            setattr(self, f.name, getattr(defaults, f.name))
-        for v in INPUTS + OUTPUTS:
-            setattr(self, v.name, 0.0)
-        register_variables(self, self.VARIABLES)
-        self._t0 = 0.0
         self._model = None
         self._state = None
         self._rates = None  # derivative of _state at the last output time, reused by the next step
         self._steps = 0
 
-    def setup_experiment(self, start_time, stop_time, tolerance):
-        self._t0 = float(start_time)
-
     @guard_hook
     def enter_initialization_mode(self):
         # Parameters set before initialization are known here: trim now, so that a master reading outputs in
         # initialization mode (to settle the connections before the first step) sees the trimmed aircraft.
-        params = params_from_slave(self, AircraftParams)
+        params = self.current_params()
         if not check_params(params):
             try:
                 self._initialize(params)
@@ -133,11 +116,7 @@ class BwbAircraft(FastRealAccess, Fmi2Slave):
 
     @guard_hook
     def exit_initialization_mode(self):
-        params = params_from_slave(self, AircraftParams)
-        problems = check_params(params)
-        for problem in problems:
-            log_error(self, f"plant: parameter {problem}")
-        raise_if_problems("plant", problems)
+        params = self.checked_params()
         if self._model is None or self._model.params != params:  # parameters changed in initialization mode
             try:
                 self._initialize(params)
@@ -188,23 +167,22 @@ class BwbAircraft(FastRealAccess, Fmi2Slave):
         self._rates = rates_at(self._model, self._state, t)
         self.__dict__.update(zip(OUTPUT_NAMES, outputs(self._model, self._state, t, self._rates), strict=True))
 
-    # FMU state: registered variables (pythonfmu's default) plus the hidden integrator state
-    @guard_hook
-    def _get_fmu_state(self):
-        state = super()._get_fmu_state()
-        if self._state is not None:
-            x, delta = list(self._state.x), list(self._state.delta)
-            state[_STATE_KEY] = {"x": x, "delta": delta, "steps": self._steps}
-        return state
+    def log_parameter_problems(self, problems) -> None:
+        for problem in problems:
+            log_error(self, f"plant: parameter {problem}")
 
-    @guard_hook
-    def _set_fmu_state(self, state):
-        state = dict(state)
-        hidden = state.pop(_STATE_KEY, None)
-        super()._set_fmu_state(state)
+    # FMU state: registered variables (pythonfmu's default) plus the hidden integrator state
+    def hidden_state(self) -> dict:
+        if self._state is None:
+            return {}
+        x, delta = list(self._state.x), list(self._state.delta)
+        return {_STATE_KEY: {"x": x, "delta": delta, "steps": self._steps}}
+
+    def restore_hidden_state(self, saved: dict) -> None:
+        hidden = saved[_STATE_KEY]
         if hidden is None:  # saved before initialization: variables only
             return
-        params = params_from_slave(self, AircraftParams)
+        params = self.current_params()
         if self._model is None or params != self._model.params:  # fresh instance, or other parameter values
             self._model = build_model(params)
         x, delta = (tuple(float(v) for v in hidden[key]) for key in ("x", "delta"))

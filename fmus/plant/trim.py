@@ -1,10 +1,10 @@
 """Trim: steady, wings-level, straight and level flight at (h_0, Ma_0), solved at initialization.
 
 Unknowns: angle of attack alpha (theta = alpha, flight-path angle 0), one symmetric deflection delta_e for
-both elevon pairs together (as in ``aircraft-data.md``'s trim check), and the thrust T. Equations: u_dot =
+both elevon pairs together (as in ``docs/aircraft-data.md``'s trim check), and the thrust T. Equations: u_dot =
 w_dot = q_dot = 0 from ``dynamics.derivatives`` itself, so the trim is an equilibrium of exactly the simulated
 model. Solved by Newton's method with a finite-difference Jacobian (numpy only: the FMU runtime must not
-import scipy, see ``fmi-notes.md``).
+import scipy, see ``docs/fmi-notes.md``).
 """
 
 from __future__ import annotations
@@ -57,7 +57,11 @@ def trim_state(p: AircraftParams, alpha: float, V: float) -> list[float]:
     return [u, 0.0, w, 0.0, 0.0, 0.0, 0.0, alpha, p.psi_0, 0.0, 0.0, p.h_0]
 
 
-def _residual(z, p: AircraftParams, k: DynamicsConstants, V: float) -> list[float]:
+def trim_residual(z, p: AircraftParams, k: DynamicsConstants, V: float) -> list[float]:
+    """(u_dot, w_dot, q_dot) [m/s^2, m/s^2, rad/s^2] at z = (alpha [rad], delta_e [rad], thrust [N]), speed V [m/s].
+
+    Zero at the trim: what :func:`trim_aircraft` solves (and the tests cross-check with scipy's ``fsolve``).
+    """
     alpha, delta_e, thrust = z
     kt = k._replace(thrust=thrust)
     xd = derivatives(0.0, trim_state(p, alpha, V), (delta_e,) * 4 + (0.0, 0.0), kt)
@@ -83,16 +87,16 @@ def trim_aircraft(p: AircraftParams, tol: float = 1e-11, max_iter: int = 30) -> 
     scale = np.array([1.0, 1.0, weight])  # thrust unknown in units of weight keeps the Jacobian well scaled
     z = np.array([p.alpha_0, 0.0, weight / 30.0])
     for _ in range(max_iter):
-        f = np.array(_residual(z, p, k, V))
+        f = np.array(trim_residual(z, p, k, V))
         if np.max(np.abs(f)) < tol:
             break
         J = np.empty((3, 3))
         for j in range(3):
             dz = np.zeros(3)
             dz[j] = 1e-7 * scale[j]
-            J[:, j] = (np.subtract(_residual(z + dz, p, k, V), _residual(z - dz, p, k, V))) / (2 * dz[j])
+            J[:, j] = (np.subtract(trim_residual(z + dz, p, k, V), trim_residual(z - dz, p, k, V))) / (2 * dz[j])
         z = z - np.linalg.solve(J, f)
-    f = np.array(_residual(z, p, k, V))
+    f = np.array(trim_residual(z, p, k, V))
     residual = float(np.max(np.abs(f)))
     alpha, delta_e, thrust = (float(c) for c in z)
     if not residual < 1e3 * tol:

@@ -42,6 +42,10 @@ def test_help_shows_an_example(command, capsys):
         (["montecarlo", "x.ssp", "-n", "4", "--normal", "a.b=0,-1"], "STD = -1 must be > 0"),
         (["sweep", "x.ssp", "--grid", "a.b=1,2", "--require", "a=1"], "expected METRIC<VALUE"),
         (["sweep", "x.ssp", "--grid", "a.b=1,2", "--resume", "--overwrite"], "exclude each other"),
+        (
+            ["sweep", "x.ssp", "--grid", "a.b=1,2", "--metrics", "nope"],
+            "--metrics: unknown metrics plug-in 'nope' (known: auto, generic, paper; or give module:attribute)",
+        ),
     ],
 )
 def test_usage_errors_exit_2_with_the_reason(args, message, capsys):
@@ -94,3 +98,14 @@ def test_a_second_campaign_in_the_same_folder_needs_resume_or_overwrite(ssp, tmp
     assert "already holds a campaign: continue it with --resume, replace it with --overwrite" in capsys.readouterr().err
     assert main([*args, "--overwrite", "--grid", "plant.k_I=0"]) == 1  # runs again (and fails again, by design)
     assert "plant.k_I" in (tmp_path / "runs.csv").read_text().splitlines()[0]
+
+
+def test_a_resumed_campaign_keeps_the_metrics_plugin_it_started_with(ssp, tmp_path, capsys):
+    args = ["sweep", str(ssp), "--grid", "plant.k_I=0", "-o", str(tmp_path), "--no-plots", "--stop-time", "0.2"]
+    assert main([*args, "-q", "--metrics", "generic"]) == 0  # auto would take the paper's on the aircraft
+    header = (tmp_path / "runs.csv").read_text().splitlines()[0]
+    assert "plant_theta_final" in header and "settling_theta" not in header
+    assert main([*args, "--resume"]) == 0  # no --metrics: the stored one, not auto's choice
+    assert "nothing left to run" in capsys.readouterr().out
+    assert main([*args, "--resume", "--metrics", "paper"]) == 1
+    assert "holds a campaign with a different --metrics: resume with the same options" in capsys.readouterr().err

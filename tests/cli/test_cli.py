@@ -11,8 +11,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-import sspkit as k
-from cosim_fixtures import msd_ssd, signal_gain_ssd, write
+from testkit import sspkit as k
+from testkit.fixtures import msd_ssd, signal_gain_ssd, write
 
 from orchestrator import read_results
 from orchestrator.cli import main

@@ -1,6 +1,7 @@
 """Every command in the front page and the user documentation runs, so no example goes stale.
 
-Documents: ``README.md``, ``docs/user-guide.md``, ``docs/architecture.md`` and ``docs/index.md`` (``DOCS``).
+Documents: ``README.md``, ``docs/user-guide.md``, ``docs/architecture.md`` and ``docs/index.md`` (``DOCS``);
+links also in the pages of ``LINKED`` (``docs/performance.md``'s generated block: ``test_performance_doc.py``).
 Elsewhere: ``docs/other-tools.md``'s C-host recipe is run by ``tests/integration/test_c_host.py`` and its block
 in ``docs/testing-fmus.md`` by ``tests/fmu/test_docs_example.py``; the other pages' examples are not run here.
 
@@ -52,6 +53,8 @@ import pytest
 
 REPO = Path(__file__).resolve().parents[2]
 DOCS = ("README.md", "docs/user-guide.md", "docs/architecture.md", "docs/index.md")
+# pages whose links are checked too (no runnable examples): the repository's own notes and the benchmark page
+LINKED = DOCS + ("docs/aircraft-data.md", "docs/fmi-notes.md", "docs/prototype.md", "docs/performance.md")
 SHELL = {"sh", "bash", "console"}
 STOP_TIME = "0.2"  # s: enough for every documented command to initialize, take 200 steps and write its outputs
 SAMPLES = "2"
@@ -353,7 +356,7 @@ def _anchors(path: Path) -> set[str]:
     return {_slug(h) for h in re.findall(r"^#{1,6} (.+)$", text, flags=re.M)}
 
 
-@pytest.mark.parametrize("doc", DOCS)
+@pytest.mark.parametrize("doc", LINKED)
 def test_links_resolve(doc):
     """Every relative link and image of ``doc`` points at a file that exists, and at a heading that exists."""
     base = (REPO / doc).parent
@@ -420,3 +423,26 @@ def test_the_architecture_names_functions_that_exist():
             pairs += 1
             assert re.search(rf"^(def|class) {name}\b", source, re.M), f"architecture.md: {part[0]} has no {name}"
     assert pairs >= 25
+
+
+def _equation_rows() -> list[list[str]]:
+    text = (REPO / "docs" / "architecture.md").read_text(encoding="utf-8")
+    section = text.split("## Where the paper's equations live", 1)[1].split("\n## ", 1)[0]
+    rows = [re.split(r"(?<!\\)\|", line)[1:-1] for line in section.splitlines() if line.startswith("| eq")]
+    return [[cell.strip() for cell in row] for row in rows]
+
+
+def test_the_equation_table_points_at_what_the_fmus_run():
+    """Every ``fmus/`` file in the "FMU runs" column is bundled into an FMU (``fmus.build.FMUS``); every file in
+    the reference column is in tests/reference/ (test-only code never ships)."""
+    from fmus.build import FMUS, bundled_sources
+
+    shipped = {p.resolve() for spec in FMUS.values() for p in bundled_sources(spec).values()}
+    rows = _equation_rows()
+    assert len(rows) >= 12, "docs/architecture.md: the equation table was not found"
+    for _paper, _what, runs, reference in rows:
+        for path in re.findall(r"`(fmus/[\w/]+\.py)`", runs):
+            assert (REPO / path).resolve() in shipped, f"architecture.md: {path} is not in any FMU (fmus.build.FMUS)"
+        for path in re.findall(r"`([\w/]+\.py)`", reference):
+            assert path.startswith("tests/reference/"), f"architecture.md: reference {path} is not in tests/reference"
+            assert (REPO / path).resolve() not in shipped

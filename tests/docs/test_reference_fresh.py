@@ -15,8 +15,8 @@ from pathlib import Path
 import pytest
 
 from orchestrator.cli import main
-from orchestrator.doc import CAUSALITIES, INDEX, read_fmu_doc, render_fmu_page, render_reference, stale_pages
 from orchestrator.errors import CosimError
+from orchestrator.reference import CAUSALITIES, INDEX, read_fmu_doc, render_fmu_page, render_reference, stale_pages
 
 REPO = Path(__file__).resolve().parents[2]
 REFERENCE = REPO / "docs" / "reference"

@@ -41,7 +41,7 @@ def test_freeing_an_instance_after_fatal_does_not_crash(name, build_fmu):
     variables = {v.name: v for v in md.modelVariables}
     folder = extract(str(path))
     messages: list[str] = []
-    callbacks = fmi2CallbackFunctions()  # referenced for the instance's lifetime (fmi-notes.md)
+    callbacks = fmi2CallbackFunctions()  # referenced for the instance's lifetime (docs/fmi-notes.md)
     callbacks.logger = fmi2CallbackLoggerTYPE(lambda env, n, status, cat, msg: messages.append(msg.decode()))
     callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(fmpy.calloc)
     callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(fmpy.free)

@@ -16,7 +16,7 @@ from orchestrator.errors import SimulationError
 from orchestrator.testing import FmuHarness, assert_results_close
 
 CONTRACT = {
-    # name: (causality, unit), from the interface list
+    # name: (causality, unit), the plant's specified interface (docs/plant.md)
     **{n: ("input", "N.m") for n in ("L_cmd", "M_cmd", "N_cmd")},
     **{f"delta_{s}_cmd": ("input", "rad") for s in ("ie_l", "ie_r", "oe_l", "oe_r", "dr_l", "dr_r")},
     **{n: ("output", "rad") for n in ("phi", "theta", "psi", "alpha", "beta")},

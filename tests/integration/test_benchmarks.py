@@ -8,17 +8,15 @@ a fair limit), and the hand-off floor must be measured on every FMU.
 from __future__ import annotations
 
 import math
-import sys
 from pathlib import Path
 
 import pytest
 
-REPO = Path(__file__).resolve().parents[2]
-sys.path.insert(0, str(REPO))
+from benchmarks import bench, fmpy_loop
+from fmus.build import pack_ssp
+from orchestrator import simulate_ssp
 
-from benchmarks import bench, fmpy_loop  # noqa: E402
-from fmus.build import pack_ssp  # noqa: E402
-from orchestrator import simulate_ssp  # noqa: E402
+REPO = Path(__file__).resolve().parents[2]
 
 FMUS = ("plant", "controller", "eso", "command")
 STOP, STEP = 0.05, 1e-3

@@ -5,7 +5,7 @@ and its results must match a Python (fmpy) run of the same FMU.
 The host is compiled by the test with gcc. It knows nothing about Python: the FMU binary leaves the ``Py_*``
 symbols undefined, so the host process gets libpython through ``LD_PRELOAD`` (or ``--libpython``, the host
 loading it itself), and the embedded interpreter finds numpy through ``PYTHONPATH``. ``PYTHONHOME`` is
-removed: pointing it at a virtual environment kills the host (``/work/shared/fmi-notes.md``).
+removed: pointing it at a virtual environment kills the host (``docs/fmi-notes.md``).
 
 Every case runs 1000 steps of 1 ms. Inputs are piecewise constant in time, the same rule in C and in Python
 (value ``v_i`` from time ``t_i`` on; switching times lie between communication points).

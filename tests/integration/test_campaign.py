@@ -7,7 +7,10 @@ minute; the metrics take their timing from these parameters.
 
 from __future__ import annotations
 
+import csv
 import importlib.util
+import json
+import math
 import os
 import shutil
 import signal
@@ -17,13 +20,16 @@ import time
 from pathlib import Path
 
 import pytest
+from numpy.testing import assert_allclose
+from testkit.fixtures import signal_gain_ssd, write
 
+from campaigns.executor import LocalExecutor
+from campaigns.run import CampaignOptions, run_campaign
+from campaigns.spec import CampaignSpec, GridAxis, Variant
+from campaigns.worker import RunTask, WorkerConfig
 from fmus.build import FMUS, pack_ssp
 from orchestrator.cli import main
-from studies.campaign import CampaignOptions, run_campaign, run_robustness
-from studies.campaign_exec import LocalExecutor
-from studies.campaign_spec import CampaignSpec, GridAxis, Variant
-from studies.campaign_worker import RunTask, WorkerConfig
+from studies.robustness import run_robustness
 
 REPO = Path(__file__).resolve().parents[2]
 SHORT = {
@@ -193,3 +199,53 @@ def test_a_worker_is_replaced_between_runs_after_its_failure_budget(ssp):
     assert [r["status"] for r in out] == ["failed", "failed", "ok"]
     assert all("worker process" not in r["error"] for r in out)  # retired between runs, no run lost
     assert len({r["worker"] for r in out}) == 3  # a fresh process after each failure
+
+
+# ------------------------------------------------------------------------- metrics plug-ins on another SSP
+
+PLUGIN_MODULE = """
+from types import SimpleNamespace
+
+from campaigns.metrics import MetricsPlugin
+
+
+def gain_only(data, params):
+    return {"gain_y_end": float(data["gain.y"][-1]), "k": float(params[("gain", "k")])}
+
+
+PLUGINS = SimpleNamespace(END=MetricsPlugin("end", gain_only, required_variables=("gain.y",), focus=("k",)))
+"""
+
+
+@pytest.fixture
+def ramp_gain(test_fmus, tmp_path) -> Path:
+    """signal.y = t (a = 0, b = 1) -> gain.y = k u, 1 s in steps of 0.1 s: no aircraft variable at all."""
+    return write(tmp_path, signal_gain_ssd(), test_fmus, names=("signal", "gain"))
+
+
+def test_auto_takes_the_generic_plugin_on_an_ssp_that_is_not_the_aircraft(ramp_gain, tmp_path):
+    spec = CampaignSpec("sweep", grid=(GridAxis("gain.k", (1.0, 2.0)),))
+    res = run_campaign(ramp_gain, spec, tmp_path / "c", CampaignOptions(jobs=1))
+    assert res.statuses == {0: "ok", 1: "ok"} and res.spec.metrics == "generic"
+    assert json.loads((tmp_path / "c" / "spec.json").read_text())["metrics"] == "generic"
+    with open(res.table, newline="") as f:
+        rows = list(csv.DictReader(f))
+    # y = t on t_k = k/10, k = 0..10: final 1, min 0, max 1, rms sqrt(sum t_k^2 / 11) = sqrt(3.85 / 11)
+    rms = math.sqrt(3.85 / 11)
+    for row, k in zip(rows, (1.0, 2.0), strict=True):
+        got = [float(row[f"signal_y_{m}"]) for m in ("final", "min", "max", "rms")]
+        assert_allclose(got, [1.0, 0.0, 1.0, rms], rtol=1e-14, atol=0)  # sums of 11 squares: a few roundings
+        assert float(row["gain_y_max"]) == k * float(row["signal_y_max"])  # k u, exact for k = 1, 2
+    assert "## Worst cases by signal_y_final" in res.summary.text  # no focus given: the first metrics
+
+
+def test_a_plugin_given_as_module_attribute_runs_in_the_workers(ramp_gain, tmp_path, monkeypatch):
+    (tmp_path / "my_metrics.py").write_text(PLUGIN_MODULE)
+    monkeypatch.syspath_prepend(str(tmp_path))  # spawned workers start with the parent's sys.path
+    spec = CampaignSpec("sweep", grid=(GridAxis("gain.k", (0.5, 3.0)),), metrics="my_metrics:PLUGINS.END")
+    res = run_campaign(ramp_gain, spec, tmp_path / "c", CampaignOptions(jobs=2))
+    assert res.statuses == {0: "ok", 1: "ok"}
+    lines = res.table.read_text().splitlines()
+    assert lines[0] == "run_id,sample,variant,gain.k,status,error,gain_y_end,k"
+    assert lines[1:] == ["0,0,default,0.5,ok,,0.5,0.5", "1,1,default,3.0,ok,,3.0,3.0"]
+    assert "## Worst cases by k" in res.summary.text  # the plug-in's focus

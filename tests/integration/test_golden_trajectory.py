@@ -26,15 +26,14 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from reference.plant import allocate_composed, outputs_composed
+
+from benchmarks.cores_loop import COLUMNS, trajectory
+from benchmarks.scenario import load_scenario
+from fmus.build import FMUS, build_fmus, pack_ssp
+from orchestrator import simulate_ssp
 
 REPO = Path(__file__).resolve().parents[2]
-if str(REPO) not in sys.path:
-    sys.path.insert(0, str(REPO))
-
-from benchmarks.cores_loop import COLUMNS, trajectory  # noqa: E402
-from benchmarks.scenario import load_scenario  # noqa: E402
-from fmus.build import FMUS, build_fmus, pack_ssp  # noqa: E402
-from orchestrator import simulate_ssp  # noqa: E402
 
 REFERENCE = Path(__file__).resolve().parent / "data" / "golden_ifntsm_eso.csv"
 STOP_TIME, STEP, INTERVAL = 15.0, 1e-3, 0.05  # s; 301 rows keep the file < 200 KB
@@ -123,9 +122,10 @@ def test_fmus_are_thin_wrappers_of_the_cores(golden_ssp, via_orchestrator):
 
 
 # ------------------------------------------------------------- the plant's inlined hot path, bit for bit
-# ``model.outputs`` and ``allocation.allocate_moments`` inline small library functions for speed (issue 9); these
-# compare them with the composition of those functions on random states: the same operations in the same order
-# give the same doubles, so equality (not a tolerance) is the claim, as in test_plant_model's advance == step.
+# ``model.outputs`` and ``allocation.allocate_moments`` inline small functions for speed (issue 9); these compare
+# them with the composition of those functions (``reference.plant``: the FMU ships only the inlined form) on
+# random states: the same operations in the same order give the same doubles, so equality (not a tolerance) is
+# the claim, as in test_plant_model's advance == step.
 
 
 def _random_states(model, n: int, seed: int):
@@ -143,49 +143,6 @@ def _random_states(model, n: int, seed: int):
         yield PlantState(tuple(float(v) for v in x), tuple(float(v) for v in rng.uniform(-0.3, 0.3, 6)))
 
 
-def _outputs_composed(model, state, t):
-    """``model.outputs`` as written before the inlining (library functions composed)."""
-    from fmus.plant.aero import bare_moment_coefficients, surface_moment_coefficients
-    from fmus.plant.dynamics import air_data, derivatives, euler_accelerations, lumped_disturbance
-    from fmus.plant.model import constants_at
-
-    x, d = state.x, state.delta
-    k = constants_at(model, t)
-    xd = derivatives(t, x, d, k)
-    X_ddot = euler_accelerations(x[6], x[7], xd[6], xd[7], xd[8], xd[3:6])
-    V, alpha, beta, Q = air_data(x)
-    u_ach = ctrl = (0.0, 0.0, 0.0)
-    if model.nominal.aero_on:
-        a = model.nominal.aero
-        half = 0.5 / V
-        bare = bare_moment_coefficients(alpha, beta, x[3] * a.b * half, x[4] * a.c_A * half, x[5] * a.b * half, a)
-        surf = surface_moment_coefficients(d, a)
-        Sb, Sc = Q * a.S * a.b, Q * a.S * a.c_A
-        u_ach = (Sb * (bare[0] + surf[0]), Sc * (bare[1] + surf[1]), Sb * (bare[2] + surf[2]))
-        kc = k.aero.moment_scale / a.moment_scale
-        ctrl = (kc * Sb * surf[0], kc * Sc * surf[1], kc * Sb * surf[2])
-    D = lumped_disturbance(x, X_ddot, u_ach, model.nominal.inertia_inv)
-    return (x[6], x[7], x[8], x[3], x[4], x[5], xd[6], xd[7], xd[8], x[0], x[1], x[2], V, alpha, beta, x[11],
-            *d, *ctrl, *u_ach, *D, model.nominal.thrust, model.trim.delta_e)  # fmt: skip
-
-
-def _allocate_composed(moment_cmd, x, d_now, tab, h):
-    """``allocation.allocate_moments`` as written before the inlining."""
-    from fmus.plant.aero import bare_moment_coefficients
-    from fmus.plant.allocation import _redistribute_passes, allocation_bounds, surfaces_from_virtual
-    from fmus.plant.dynamics import air_data
-
-    a = tab.aero
-    V, alpha, beta, Q = air_data(x)
-    half = 0.5 / V
-    bare = bare_moment_coefficients(alpha, beta, x[3] * a.b * half, x[4] * a.c_A * half, x[5] * a.b * half, a)
-    QS = Q * a.S
-    m = (moment_cmd[0] - QS * a.b * bare[0], moment_cmd[1] - QS * a.c_A * bare[1], moment_cmd[2] - QS * a.b * bare[2])
-    e = [(j1 * m[0] + j2 * m[1] + j3 * m[2]) / Q - ti for (j1, j2, j3), ti in zip(tab.inertia_inv, tab.A_v_trim)]  # noqa: B905
-    lo, hi = allocation_bounds(d_now, tab, h)
-    return surfaces_from_virtual(_redistribute_passes(*e, lo, hi, tab))
-
-
 @pytest.mark.parametrize("variant", ["uncertain", "aero_off"])
 def test_inlined_plant_outputs_are_the_composed_functions(variant):
     from fmus.plant.model import build_model, outputs, rates_at
@@ -197,7 +154,7 @@ def test_inlined_plant_outputs_are_the_composed_functions(variant):
     model = build_model(p)
     for i, state in enumerate(_random_states(model, 300, seed=9)):
         t = 0.5 if i % 2 else 2.0  # nominal and true constants
-        want = _outputs_composed(model, state, t)
+        want = outputs_composed(model, state, t)
         assert outputs(model, state, t) == want
         assert outputs(model, state, t, rates_at(model, state, t)) == want
 
@@ -212,7 +169,7 @@ def test_inlined_allocation_is_the_composed_functions():
     violated = 0
     for state in _random_states(model, 400, seed=11):
         cmd = tuple(float(c) for c in rng.uniform(-2e6, 2e6, 3) * rng.choice([1e-3, 0.1, 1.0]))
-        want = _allocate_composed(cmd, state.x, state.delta, model.allocator, 1e-3)
+        want = allocate_composed(cmd, state.x, state.delta, model.allocator, 1e-3)
         assert allocate_moments(cmd, state.x, state.delta, model.allocator, 1e-3) == want
         violated += any(abs(c) >= lim for c, lim in zip(want, model.actuators.delta_max, strict=True))
     assert 0 < violated < 400  # both the unrolled first pass and the general redistribution ran

@@ -6,7 +6,7 @@ FMU steps from the values exchanged at the start of the step, then outputs are t
 scenario with the +30 % uncertainty from 5 s, 15 s, every one of the 30 FMU outputs that the 33 connections
 read, sample by sample at every step ``t_k = k h`` (libcosim times are integer nanoseconds, ``k * 1e6``).
 
-Tolerance: 1e-6 of each signal's range (the issue's). Measured: at most 6.8e-13 (eso.D_hat_phi), most below
+Tolerance: 1e-6 of each signal's range (the agreement criterion). Measured: at most 6.8e-13 (eso.D_hat_phi), most below
 1e-13: the two masters call the same FMU code with the same doubles in the same order; what remains is the
 FMUs' own floating-point noise amplified by the sliding-mode loop (about 1e-16 at the first steps).
 
@@ -53,7 +53,7 @@ H_NS = 1_000_000  # 1 ms, libcosim's integer nanoseconds
 H = 1e-3
 STOP_NS = 15_000_000_000  # the DefaultExperiment's 15 s: the uncertainty acts from 5 s
 N = STOP_NS // H_NS
-RTOL = 1e-6  # of each signal's range (max - min), sample by sample (the issue's bound; measured <= 6.8e-13)
+RTOL = 1e-6  # of each signal's range (max - min), sample by sample (the agreement criterion; measured <= 6.8e-13)
 SSD_NS = {"ssd": "http://ssp-standard.org/SSP1/SystemStructureDescription"}
 
 
@@ -76,7 +76,7 @@ def connections(models_ssp) -> list[tuple[str, str]]:
 
 def _series(obs, index: int, ref: int) -> tuple[list[int], list[int], np.ndarray]:
     """Every sample of one Real: libcosimpy 0.0.6 trims its arrays by counting zero step numbers, so step 0
-    costs the last sample (fmi-notes.md); the final sample comes from a second call."""
+    costs the last sample (docs/fmi-notes.md); the final sample comes from a second call."""
     times, steps, values = obs.time_series_real_samples(index, ref, 0, N + 1)
     t_end, s_end, v_end = obs.time_series_real_samples(index, ref, N, 1)
     return [*times, *t_end], [*steps, *s_end], np.array([*values, *v_end])

@@ -2,18 +2,14 @@
 
 from __future__ import annotations
 
-import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
+from testkit import sspkit as k
+from testkit.fixtures import signal_gain_ssd, write
 
-sys.path.insert(0, str(Path(__file__).resolve().parent / "fmus"))
-pytest.register_assert_rewrite("cosim_fixtures")
-import sspkit as k  # noqa: E402
-from cosim_fixtures import signal_gain_ssd, write  # noqa: E402
-
-from orchestrator import (  # noqa: E402
+from orchestrator import (
     CosimError,
     Simulation,
     SimulationError,
@@ -23,7 +19,6 @@ from orchestrator import (  # noqa: E402
     simulate_ssp,
 )
 
-pytest_plugins = ["cosim_fixtures"]  # test_fmus (built once per session), private_tmp
 pytestmark = pytest.mark.usefixtures("private_tmp")
 
 DISCARD, RAISE, NAN, INF, RAISE_AT_INIT = 1, 2, 3, 4, 5

@@ -3,21 +3,16 @@
 from __future__ import annotations
 
 import shutil
-import sys
 from pathlib import Path
 
 import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
+from testkit import sspkit as k
+from testkit.fixtures import signal_gain_ssd, write
 
-sys.path.insert(0, str(Path(__file__).resolve().parent / "fmus"))
-pytest.register_assert_rewrite("cosim_fixtures")
-import sspkit as k  # noqa: E402
-from cosim_fixtures import signal_gain_ssd, write  # noqa: E402
+from orchestrator import CosimError, load_ssp
 
-from orchestrator import CosimError, load_ssp  # noqa: E402
-
-pytest_plugins = ["cosim_fixtures"]
 pytestmark = pytest.mark.usefixtures("private_tmp")
 # The fixtures hold an SSP folder that every example rewrites; nothing in them needs a reset per example.
 FUZZ = settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])

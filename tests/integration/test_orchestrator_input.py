@@ -5,20 +5,15 @@ from __future__ import annotations
 import logging
 import re
 import stat
-import sys
 import zipfile
 from pathlib import Path
 
 import pytest
+from testkit import sspkit as k
+from testkit.fixtures import signal_gain_ssd, write
 
-sys.path.insert(0, str(Path(__file__).resolve().parent / "fmus"))
-pytest.register_assert_rewrite("cosim_fixtures")
-import sspkit as k  # noqa: E402
-from cosim_fixtures import signal_gain_ssd, write  # noqa: E402
+from orchestrator import ArchiveLimits, CosimError, SspError, ValidationError, load_ssp
 
-from orchestrator import ArchiveLimits, CosimError, SspError, ValidationError, load_ssp  # noqa: E402
-
-pytest_plugins = ["cosim_fixtures"]  # test_fmus (built once per session), private_tmp
 pytestmark = pytest.mark.usefixtures("private_tmp")
 
 

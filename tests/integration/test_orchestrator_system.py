@@ -3,21 +3,16 @@
 from __future__ import annotations
 
 import logging
-import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
 from numpy.testing import assert_allclose
+from testkit import sspkit as k
+from testkit.fixtures import C_DAMP, K_SPRING, msd_exact, msd_ssd, signal_gain_ssd, write
 
-sys.path.insert(0, str(Path(__file__).resolve().parent / "fmus"))
-pytest.register_assert_rewrite("cosim_fixtures")
-import sspkit as k  # noqa: E402
-from cosim_fixtures import C_DAMP, K_SPRING, msd_exact, msd_ssd, signal_gain_ssd, write  # noqa: E402
+from orchestrator import CosimError, Simulation, ValidationError, load_ssp, read_results, simulate_ssp
 
-from orchestrator import CosimError, Simulation, ValidationError, load_ssp, read_results, simulate_ssp  # noqa: E402
-
-pytest_plugins = ["cosim_fixtures"]  # test_fmus (built once per session), private_tmp
 pytestmark = pytest.mark.usefixtures("private_tmp")
 
 # Values that pass through one or two FMUs unchanged except for a few float operations (a + b t, a*u + b).

@@ -1,7 +1,7 @@
 """Issue 8, what the other orchestrator tests leave out: a hung FMU (the step time limit), XML tricks in an .ssm
 and through XInclude, archive limits from the CLI.
 
-Faulty FMU modes used here (tests/integration/fmus/cosimtest_faulty.py): 6 loops forever in Python code (the
+Faulty FMU modes used here (tests/testkit/fmus/cosimtest_faulty.py): 6 loops forever in Python code (the
 watchdog can interrupt it), 7 blocks in one long system call as a hung native FMU would (nothing in the process
 can; the watchdog ends the process).
 """
@@ -19,18 +19,14 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from testkit import sspkit as k
+from testkit.fixtures import signal_gain_ssd, write
 
-sys.path.insert(0, str(Path(__file__).resolve().parent / "fmus"))
-pytest.register_assert_rewrite("cosim_fixtures")
-import sspkit as k  # noqa: E402
-from cosim_fixtures import signal_gain_ssd, write  # noqa: E402
+from orchestrator import CosimError, Simulation, SspError, ValidationError, load_ssp, read_results
+from orchestrator import fmi as _fmi
+from orchestrator.cli import main
+from orchestrator.errors import StepTimeoutError
 
-from orchestrator import CosimError, Simulation, SspError, ValidationError, load_ssp, read_results  # noqa: E402
-from orchestrator import fmi as _fmi  # noqa: E402
-from orchestrator.cli import main  # noqa: E402
-from orchestrator.errors import StepTimeoutError  # noqa: E402
-
-pytest_plugins = ["cosim_fixtures"]  # test_fmus (built once per session), private_tmp
 pytestmark = pytest.mark.usefixtures("private_tmp")
 
 REPO = Path(__file__).resolve().parents[2]

@@ -15,7 +15,6 @@ from __future__ import annotations
 import math
 import os
 import shutil
-import sys
 from pathlib import Path
 
 import pytest
@@ -23,16 +22,12 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from lxml import etree
 
-sys.path.insert(0, str(Path(__file__).resolve().parent / "fmus"))
-pytest.register_assert_rewrite("cosim_fixtures")
+from fmus.build import FMUS
+from orchestrator import CosimError, ValidationError, load_ssp
+from orchestrator.order import gauss_seidel_order
+from orchestrator.plan import select_variables
+from orchestrator.stepping import make_grid
 
-from fmus.build import FMUS  # noqa: E402
-from orchestrator import CosimError, ValidationError, load_ssp  # noqa: E402
-from orchestrator.master import make_grid  # noqa: E402
-from orchestrator.order import gauss_seidel_order  # noqa: E402
-from orchestrator.plan import select_variables  # noqa: E402
-
-pytest_plugins = ["cosim_fixtures"]  # private_tmp
 pytestmark = pytest.mark.usefixtures("private_tmp")
 
 SSP_SOURCE = Path(__file__).resolve().parents[2] / "ssp"

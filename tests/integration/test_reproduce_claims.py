@@ -1,8 +1,9 @@
-"""The claims of Section 4 that the issue asserts for the default reading (surface error in degrees, observer
-fed the achieved moment), measured on ``models.ssp`` packed from this checkout's sources.
+"""The reproduction criteria of Section 4 under the default reading (surface error in degrees, observer fed the
+achieved moment), measured on ``models.ssp`` packed from this checkout's sources.
 
 Seven 15 s runs in two worker processes (``studies.reproduce.execute_runs``, what ``cosim reproduce`` uses);
-each test checks one claim on their metrics (``studies.analysis``) with the issue's thresholds.
+each test checks one criterion on their metrics (``studies.analysis``) with its threshold (``studies.claims``:
+steady-state error < 0.01 deg, ESO peak-error reduction >= 5x, ESO convergence <= 0.5 s and RMS <= 10 %).
 """
 
 from __future__ import annotations
@@ -12,7 +13,7 @@ import math
 import pytest
 
 from fmus.build import FMUS, pack_ssp
-from studies import report
+from studies import claims, report
 from studies.reproduce import Outcome, claim_runs, execute_runs
 from studies.scenarios import Run
 
@@ -94,7 +95,7 @@ def test_report_renders_with_runs_missing(outcomes):
     """The report of a partial set of runs says n/a where a run is missing and still judges the claims it can."""
     text = report.render(outcomes, {}, report.Meta("cosim reproduce", 2, 2, 1.0, 2.0, 15.0))
     assert "## Table 4 and Figs. 2-4" in text and "## Readings of the paper's ambiguities" in text
-    default, _ = report.evaluate_claims(report.Measured(outcomes), report.analysis.Timing())
+    default, _ = claims.evaluate_claims(claims.Measured(outcomes), claims.analysis.Timing())
     settling = default[0]
     assert settling.holds is True and "IFNTSM / FNTSM / NTSM" in settling.measured
     assert "n/a" in text  # e.g. the radian runs were not made

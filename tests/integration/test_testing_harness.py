@@ -1,6 +1,6 @@
-"""The FMU test harness (orchestrator.testing, orchestrator.simulate) on small FMUs with closed-form answers.
+"""The FMU test harness (orchestrator.testing, orchestrator.runner) on small FMUs with closed-form answers.
 
-Test FMUs (tests/integration/fmus): Mass (m x'' = F, exact for a force held over the step), Gain (y = k u with
+Test FMUs (tests/testkit/fmus): Mass (m x'' = F, exact for a force held over the step), Gain (y = k u with
 direct feedthrough, Integer/Boolean pass-through, k declared in [-10, 10]), Signal (y = a + b t, a step
 counter), Faulty (y = u + t until t_fault, then discard, exception (fmi2Fatal) or NaN). Every test runs with
 ``private_tmp``: it fails if anything is left in the temporary directory, so every test also checks cleanup.
@@ -17,15 +17,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-sys.path.insert(0, str(Path(__file__).resolve().parent / "fmus"))
-pytest.register_assert_rewrite("cosim_fixtures")
-
-from orchestrator import read_results  # noqa: E402
-from orchestrator.errors import CosimError, SimulationError  # noqa: E402
-from orchestrator.simulate import simulate_fmu  # noqa: E402
+from orchestrator import read_results
+from orchestrator.errors import CosimError, SimulationError
+from orchestrator.runner import simulate_fmu
 from orchestrator.testing import FmuHarness, assert_results_close, fmu_harness  # noqa: E402,F401
 
-pytest_plugins = ["cosim_fixtures"]  # test_fmus (built once per session), private_tmp
 pytestmark = pytest.mark.usefixtures("private_tmp")
 REPO = Path(__file__).resolve().parents[2]
 DISCARD, RAISE, NAN = 1, 2, 3  # cosimtest_faulty modes

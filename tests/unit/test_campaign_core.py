@@ -10,7 +10,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from numpy.testing import assert_allclose
 
-from studies.campaign_spec import (
+from campaigns.spec import (
     CampaignError,
     CampaignSpec,
     Distribution,
@@ -25,7 +25,7 @@ from studies.campaign_spec import (
     qualify,
     unit_samples,
 )
-from studies.campaign_store import CampaignFolder
+from campaigns.store import CampaignFolder
 
 KNOWN = {"plant.k_I": "Real", "plant.m": "Real", "controller.m": "Integer", "controller.law": "Integer"}
 

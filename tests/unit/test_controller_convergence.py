@@ -13,11 +13,11 @@ import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
+from reference.surfaces import sliding_surface, surface_rate
 from scipy.integrate import quad
 
 from fmus.controller.law import compute_control, law_constants
 from fmus.controller.params import ControllerParams
-from fmus.controller.surfaces import sliding_surface, surface_rate
 
 ZERO = (0.0, 0.0, 0.0)
 DEG = 180.0 / math.pi
@@ -90,7 +90,7 @@ def test_ntsm_reaches_zero_at_paper_finite_time(k, e0):
     measured = time_to_reach_zero(c, e0, dt=1e-3, t_end=1.2 * t_n(k * e0))
     T = t_n(k * e0)
     # on s = 0, |e|^(1-g/h) falls linearly to 0 at T, so |e| <= 1e-14 |e0| happens 1e-14^(2/13) = 0.7% before
-    # T: within the 2% of T, and within 0.1% of the closed-form time to that threshold
+    # T: within the 2% criterion of T, and within 0.1% of the closed-form time to that threshold
     assert abs(measured - T) <= 0.02 * T
     assert measured == pytest.approx(T * (1.0 - THRESHOLD ** (1.0 - G / H)), rel=1e-3)
 

@@ -1,4 +1,8 @@
-"""Control laws (15)/(20) against the attitude model (8), computed independently with numpy in the test."""
+"""Control laws (15)/(20) against the attitude model (8), computed independently with numpy (``reference``).
+
+The FMU's law is unrolled scalar code with the surface, the odd powers and the switching inlined; each piece is
+checked here against its readable form in ``tests/reference/`` on random inputs.
+"""
 
 from __future__ import annotations
 
@@ -8,27 +12,24 @@ import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
+from reference import controller as reference
+from reference.kinematics import kinematic_matrix, kinematic_matrix_rate
+from reference.surfaces import channel_law_odd, sliding_surface, surface_rate
 
 from fmus.controller.law import (
     SingularAttitudeError,
     compute_control,
     control_acceleration,
-    drift_acceleration,
-    kinematic_matrix,
-    kinematic_matrix_rate,
+    drift_moment,
     law_constants,
     wrap_angle,
 )
 from fmus.controller.params import ControllerParams
-from fmus.controller.surfaces import channel_law, sliding_surface, surface_gains, surface_rate
+from fmus.controller.surfaces import channel_law, surface_gains
 
 DEG = 180.0 / math.pi
 angles = st.tuples(st.floats(-1.2, 1.2), st.floats(-1.2, 1.2), st.floats(-3.0, 3.0))
 rates = st.tuples(*[st.floats(-2.0, 2.0)] * 3)
-
-
-def inertia(p: ControllerParams) -> np.ndarray:
-    return np.array([[p.Ix, 0.0, -p.Ixz], [0.0, p.Iy, 0.0], [-p.Ixz, 0.0, p.Iz]])
 
 
 def euler_acceleration(p, X, X_dot, U, d=(0.0, 0.0, 0.0)):
@@ -39,7 +40,7 @@ def euler_acceleration(p, X, X_dot, U, d=(0.0, 0.0, 0.0)):
     P = np.array(kinematic_matrix(X[0], X[1]))
     P_dot = np.array(kinematic_matrix_rate(X[0], X[1], X_dot[0], X_dot[1]))
     w = P @ np.asarray(X_dot)
-    I = inertia(p)
+    I = reference.inertia(p)
     w_dot = np.linalg.solve(I, np.asarray(U) - np.cross(w, I @ w))
     return np.linalg.solve(P, w_dot - P_dot @ np.asarray(X_dot)) + np.asarray(d)
 
@@ -80,7 +81,7 @@ def test_law20_with_the_true_D_follows_the_sliding_law(X, X_dot, r, d):
     p = ControllerParams(use_eso=True)
     c = law_constants(p)
     w = tuple(np.array(kinematic_matrix(X[0], X[1])) @ np.asarray(X_dot))
-    D = np.array(drift_acceleration(X, X_dot, w, c)) + np.asarray(d)
+    D = reference.drift_acceleration(p, X, X_dot, w) + np.asarray(d)
     out = compute_control(X, X_dot, w, r, (0.0,) * 3, (0.0,) * 3, tuple(D), (0.0,) * 3, c)
     want = desired_acceleration(c, out.e, X_dot, (0.0,) * 3)
     got = euler_acceleration(p, X, X_dot, out.U_cmd, d=np.asarray(d))
@@ -88,11 +89,14 @@ def test_law20_with_the_true_D_follows_the_sliding_law(X, X_dot, r, d):
 
 
 def test_F_and_B_are_eq8_matrices():
-    """F x2 and B U against F = -(I P)^-1 (Omega I P + I P'), B = (I P)^-1 built with numpy from eq. (8)."""
+    """F x2 and B U against F = -(I P)^-1 (Omega I P + I P'), B = (I P)^-1 built with numpy from eq. (8).
+
+    F x2 = -B (B^-1 F x2): the law's unrolled drift moment, mapped back through the law's B.
+    """
     p = ControllerParams()
     c = law_constants(p)
     rng = np.random.default_rng(8)
-    I = inertia(p)
+    I = reference.inertia(p)
     for _ in range(20):
         X, X_dot, omega, U = (
             rng.uniform(-1, 1, 3),
@@ -104,8 +108,9 @@ def test_F_and_B_are_eq8_matrices():
         P_dot = np.array(kinematic_matrix_rate(X[0], X[1], X_dot[0], X_dot[1]))
         Omega = np.array([[0, -omega[2], omega[1]], [omega[2], 0, -omega[0]], [-omega[1], omega[0], 0]])
         F = -np.linalg.solve(I @ P, Omega @ I @ P + I @ P_dot)
+        M = drift_moment(tuple(X), tuple(X_dot), tuple(omega), c)
         np.testing.assert_allclose(
-            drift_acceleration(tuple(X), tuple(X_dot), tuple(omega), c), F @ X_dot, rtol=1e-10, atol=1e-12
+            control_acceleration((-M[0], -M[1], -M[2]), X[0], X[1], c), F @ X_dot, rtol=1e-10, atol=1e-12
         )
         np.testing.assert_allclose(
             control_acceleration(tuple(U), X[0], X[1], c), np.linalg.solve(I @ P, U), rtol=1e-10, atol=1e-12
@@ -218,4 +223,57 @@ def test_theta_at_90_deg_is_reported_not_divided_by_zero():
             (0.0,) * 3,
             (0.0,) * 3,
             c,
+        )
+
+
+def test_inlined_channel_law_is_the_paper_law_with_real_odd_powers():
+    """``channel_law`` (surface, odd powers, switching and bracket inlined, exponents precomputed as floats) against
+    ``reference.surfaces.channel_law_odd`` (every power through ``odd_pow``) on random errors and parameters.
+
+    Tolerance: the two differ only in how each exponent is rounded (h/g - 1 vs (h-g)/g: one ulp), which moves
+    |x|^p by |p ln|x|| ulp, at most ~1e-13 relative for the |x| in 1e-6..1e2 drawn here; the sums that form s can
+    cancel, so s is compared relative to its largest term.
+    """
+    rng = np.random.default_rng(14)
+    powers_choice = [(13, 11, 11, 9), (5, 3, 7, 5), (19, 17, 9, 7), (7, 5, 3, 1)]
+    for _ in range(3000):
+        law = int(rng.integers(0, 3))
+        gains = tuple(float(v) for v in rng.uniform(0.1, 3.0, 3))
+        powers = powers_choice[int(rng.integers(len(powers_choice)))]
+        e, e_dot = (float(np.copysign(10.0 ** rng.uniform(-6, 2), rng.uniform(-1, 1))) for _ in range(2))
+        eps, sigma = float(rng.uniform(0.0, 30.0)), float(rng.choice([0.0, 0.8]))
+        sg = surface_gains(law, *gains, *powers)
+        s, e_ddot = channel_law(e, e_dot, eps, sigma, sg)
+        s_ref, e_ddot_ref = channel_law_odd(e, e_dot, eps, sigma, law, gains, powers)
+        terms = abs(e) + abs(e) ** sg.q * gains[2] + abs(e) ** sg.p * gains[0] + abs(e_dot) ** sg.p / gains[1]
+        assert s == pytest.approx(s_ref, rel=1e-12, abs=1e-13 * terms)
+        if sigma == 0.0 and abs(s_ref) < 1e-12 * terms:
+            continue  # sgn(s) of a cancelling sum: either sign is a correct rounding
+        bracket = abs(e_ddot) + eps + abs(e_dot) ** sg.p_rate * (1.0 + sg.k_q2 + sg.k_q3) * 10.0
+        assert e_ddot == pytest.approx(e_ddot_ref, rel=1e-12, abs=1e-13 * bracket)
+
+
+@pytest.mark.parametrize("use_eso", [False, True])
+def test_unrolled_law_is_the_matrix_law_of_eq8(use_eso):
+    """``compute_control``'s U against ``reference.controller.control_moment``: B^-1 (X''_des - F x2) for law (15),
+    B^-1 (X''_des - D_hat) for law (20), with X''_des = r'' + e''_s / k from the same channel law.
+
+    Tolerance: numpy solves a 3x3 system with cond(I P_X) <= ~1e2 for |theta| <= 1.2 rad, so the matrix form
+    carries ~1e-14 relative rounding of the moment's size (1e5..1e7 N m); 1e-10 of that bounds it with margin.
+    """
+    p = ControllerParams(use_eso=use_eso, eso_input_measured=False)  # a = B U_cmd, checked below
+    c = law_constants(p)
+    rng = np.random.default_rng(15 + use_eso)
+    for _ in range(300):
+        X = tuple(float(v) for v in rng.uniform(-1.2, 1.2, 3))
+        X_dot, omega, r, r_dot, r_ddot, D_hat = (tuple(float(v) for v in rng.uniform(-2, 2, 3)) for _ in range(6))
+        out = compute_control(X, X_dot, omega, r, r_dot, r_ddot, D_hat, (0.0,) * 3, c)
+        e_dot = np.subtract(X_dot, r_dot)
+        want = reference.control_moment(
+            p, X, X_dot, omega, desired_acceleration(c, out.e, e_dot, r_ddot), D_hat if use_eso else None
+        )
+        scale = float(np.max(np.abs(want)))
+        np.testing.assert_allclose(out.U_cmd, want, rtol=1e-10, atol=1e-10 * scale)
+        np.testing.assert_allclose(
+            out.a, reference.control_acceleration(p, X, out.U_cmd), rtol=1e-10, atol=1e-12 * scale / p.Iz
         )

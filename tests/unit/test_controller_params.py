@@ -1,4 +1,4 @@
-"""Controller parameter checks: every rule of the issue rejected with a message naming the parameter."""
+"""Controller parameter checks: every parameter rule rejected with a message naming the parameter."""
 
 from __future__ import annotations
 

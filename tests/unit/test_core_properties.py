@@ -29,13 +29,14 @@ from dataclasses import replace
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
+from reference.fal import fal
+from reference.surfaces import sliding_surface
 
 from fmus.controller.law import compute_control, law_constants
 from fmus.controller.params import ControllerParams
 from fmus.controller.params import check_params as check_controller
-from fmus.controller.surfaces import channel_law, sliding_surface, surface_gains
-from fmus.eso.fal import fal
-from fmus.eso.observer import eso_gains, step_channel
+from fmus.controller.surfaces import channel_law, surface_gains
+from fmus.eso.observer import eso_gains, rk4_channel, substeps
 from fmus.eso.params import EsoParams, bandwidth_gains
 from fmus.eso.params import check_params as check_eso
 
@@ -101,6 +102,12 @@ def vec(lo: float, hi: float):
 
 attitudes = st.tuples(st.floats(-math.pi, math.pi), st.floats(-89.0 * DEG, 89.0 * DEG), st.floats(-math.pi, math.pi))
 references = st.tuples(st.floats(-math.pi, math.pi), st.floats(-89.0 * DEG, 89.0 * DEG), st.floats(-math.pi, math.pi))
+
+
+def _step_channel(z, y, a, h, g):
+    """One observer channel over a communication step h, with the FMU's integrator (as ``step_observer``)."""
+    n = substeps(h, g.max_substep)
+    return rk4_channel(z, y, a, n, h / n, g)
 
 
 def _finite(*vectors) -> bool:
@@ -278,7 +285,7 @@ def eso_params(draw) -> EsoParams:
     h=st.floats(1e-4, 0.02),
 )
 def test_an_observer_step_is_finite(p, z, y, a, h):
-    assert _finite(step_channel(z, y, a, h, eso_gains(p)))
+    assert _finite(_step_channel(z, y, a, h, eso_gains(p)))
 
 
 @props(60)
@@ -295,7 +302,7 @@ def test_the_observer_stays_bounded_over_many_steps(p, y, a):
     g = eso_gains(p)
     z = (0.0, 0.0, 0.0)
     for _ in range(1000):
-        z = step_channel(z, y, a, 1e-3, g)
+        z = _step_channel(z, y, a, 1e-3, g)
         assert _finite(z) and abs(z[0]) < 1e3 and abs(z[1]) < 1e6 and abs(z[2]) < 1e9, z
 
 

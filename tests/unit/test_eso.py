@@ -14,11 +14,12 @@ import math
 
 import numpy as np
 import pytest
-from hypothesis import given
+from hypothesis import given, settings
 from hypothesis import strategies as st
+from reference import observer as reference
+from reference.fal import fal
 
-from fmus.eso.fal import fal
-from fmus.eso.observer import eso_derivatives, eso_gains, initial_state, step_channel, step_observer, substeps
+from fmus.eso.observer import eso_gains, initial_state, rk4_channel, step_observer, substeps
 from fmus.eso.params import OMEGA0_DEFAULT, EsoParams, bandwidth_gains, check_params, linear_gains
 
 W0 = OMEGA0_DEFAULT
@@ -37,6 +38,12 @@ def x1_ddot(t):
 
 
 DEFAULTS = EsoParams()
+
+
+def step_channel(z, y, a, h, g):
+    """One channel over a communication step h with the FMU's integrator (as ``step_observer`` does)."""
+    n = substeps(h, g.max_substep)
+    return rk4_channel(z, y, a, n, h / n, g)
 
 
 def run(D, T=2.0, p=DEFAULTS, h=H, x1=x1, x1_ddot=x1_ddot):
@@ -123,7 +130,7 @@ def test_fal_is_odd_and_continuous_with_its_linear_zone(e, alpha, delta):
 
 
 @given(z=st.tuples(*[st.floats(-1.0, 1.0)] * 3), y=st.floats(-1.0, 1.0), a=st.floats(-5.0, 5.0))
-def test_inlined_derivatives_are_hans_observer(z, y, a):
+def test_reference_derivatives_are_hans_observer(z, y, a):
     p = EsoParams()
     g = eso_gains(p)
     e = z[0] - y
@@ -132,7 +139,28 @@ def test_inlined_derivatives_are_hans_observer(z, y, a):
         z[2] - p.beta2 * fal(e, p.alpha2, p.delta2) + a,
         -p.beta3 * fal(e, p.alpha3, p.delta3),
     )
-    np.testing.assert_allclose(eso_derivatives(*z, y, a, g), want, rtol=1e-13, atol=1e-12)
+    assert reference.eso_derivatives(*z, y, a, g) == want
+
+
+@settings(max_examples=300, deadline=None)
+@given(
+    z=st.tuples(st.floats(-1.0, 1.0), st.floats(-20.0, 20.0), st.floats(-50.0, 50.0)),
+    y=st.floats(-1.0, 1.0),
+    a=st.floats(-5.0, 5.0),
+    h=st.sampled_from([1e-3, 2.5e-3, 1e-2]),
+    alphas=st.sampled_from([(0.5, 0.25), (1.0, 1.0), (0.75, 0.5)]),
+    delta=st.sampled_from([0.01, 0.2]),
+)
+def test_unrolled_rk4_is_rk4_over_the_reference_observer(z, y, a, h, alphas, delta):
+    """The FMU's unrolled RK4 (fal and eq. 17 inlined) against a textbook RK4 over ``reference.eso_derivatives``.
+
+    Both perform the same floating-point operations in the same order (the inlined fal uses the precomputed
+    slope delta^(alpha-1), which fal computes the same way), so they agree to the last bit; any other result
+    means the fast path no longer computes Han's observer.
+    """
+    p = EsoParams(alpha2=alphas[0], alpha3=alphas[1], delta2=delta, delta3=delta)
+    g = eso_gains(p)
+    assert step_channel(z, y, a, h, g) == reference.step_channel(z, y, a, h, g)
 
 
 def test_sub_steps_make_the_result_independent_of_how_the_step_is_cut():

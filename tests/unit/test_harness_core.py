@@ -13,7 +13,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from orchestrator.errors import CosimError
-from orchestrator.simulate import _Clock, read_table, table_values
+from orchestrator.runstate import Clock
+from orchestrator.tables import read_table, table_values
 from orchestrator.testing import assert_results_close
 
 T = np.arange(2001) * 1e-3  # a 2 s grid at 1 ms
@@ -209,7 +210,7 @@ def test_linear_stays_between_the_neighbouring_rows(raw_times, raw_values, raw_t
 
 
 def test_clock_counts_steps_and_snaps_to_the_grid_of_a_new_step():
-    c = _Clock(0.0)
+    c = Clock(0.0)
     c.use(0.1)
     c.k += 3
     assert c.time == 3 * 0.1  # 0.30000000000000004, the grid's own double

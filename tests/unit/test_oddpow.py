@@ -1,4 +1,4 @@
-"""Real odd-root powers (fmus.controller.oddpow) and the finiteness of every power term of the control law."""
+"""Real odd-root powers (reference.oddpow) and the finiteness of every power term of the control law."""
 
 from __future__ import annotations
 
@@ -7,8 +7,8 @@ import math
 import pytest
 from hypothesis import given
 from hypothesis import strategies as st
+from reference.oddpow import odd_pow, signed_pow
 
-from fmus.controller.oddpow import odd_pow, signed_pow
 from fmus.controller.params import ControllerParams
 from fmus.controller.surfaces import channel_law, surface_gains
 

@@ -1,4 +1,4 @@
-"""ISA atmosphere and the aerodynamic model against aircraft-data.md and the sign conventions it states."""
+"""ISA atmosphere and the aerodynamic model against docs/aircraft-data.md and the sign conventions it states."""
 
 from __future__ import annotations
 
@@ -9,15 +9,10 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from numpy.testing import assert_allclose
+from reference.plant import aero_coefficients, aero_moments, bare_moment_coefficients, surface_moment_coefficients
 
-from fmus.plant.aero import (
-    aero_coefficients,
-    bare_moment_coefficients,
-    make_aero_constants,
-    surface_moment_coefficients,
-)
+from fmus.plant.aero import make_aero_constants
 from fmus.plant.atmosphere import density, geopotential_altitude, isa
-from fmus.plant.dynamics import aero_moments
 from fmus.plant.model import build_model, initial_state
 from fmus.plant.params import AircraftParams
 
@@ -25,7 +20,7 @@ DEG20 = math.radians(20.0)
 
 
 def test_isa_at_12km_matches_aircraft_data():
-    # aircraft-data.md, "ISA at 12,000 m": values given to 4-5 significant digits
+    # docs/aircraft-data.md, "ISA at 12,000 m": values given to 4-5 significant digits
     T, p, rho, a = isa(12000.0)
     assert geopotential_altitude(12000.0) == pytest.approx(11977, abs=0.5)
     assert T == pytest.approx(216.65, abs=1e-9)
@@ -57,7 +52,12 @@ deflections = st.lists(st.floats(-0.35, 0.35), min_size=6, max_size=6)
 @settings(max_examples=200, deadline=None)
 @given(angles, angles, rates, rates, rates, deflections, st.floats(0.5, 1.5))
 def test_full_coefficients_equal_bare_plus_surfaces(alpha, beta, ph, qh, rh, d, scale):
-    """aero_coefficients inlines the two moment functions for speed: they must agree."""
+    """The two readable forms of the moment coefficients agree: ``aero_coefficients`` sums bare airframe and
+    surfaces in one expression (as ``dynamics.derivatives`` inlines it), ``bare_moment_coefficients`` +
+    ``surface_moment_coefficients`` split them (as ``model.outputs`` and the allocator do).
+
+    Tolerance: k (a + b) against k a + k b regroups the sums; each coefficient is O(0.1-1) and a few ulp off.
+    """
     a = make_aero_constants(AircraftParams(), moment_scale=scale)
     _, _, _, Cl, Cm, Cn = aero_coefficients(alpha, beta, ph, qh, rh, d, a)
     bare = bare_moment_coefficients(alpha, beta, ph, qh, rh, a)
@@ -66,7 +66,7 @@ def test_full_coefficients_equal_bare_plus_surfaces(alpha, beta, ph, qh, rh, d, 
 
 
 def test_sign_conventions():
-    """aircraft-data.md: TE down > 0; delta_a = (dL-dR)/2 > 0 rolls right; left rudder nose left."""
+    """docs/aircraft-data.md: TE down > 0; delta_a = (dL-dR)/2 > 0 rolls right; left rudder nose left."""
     a = make_aero_constants(AircraftParams())
     zero = (0.0,) * 6
     base = aero_coefficients(0.05, 0.0, 0.0, 0.0, 0.0, zero, a)
@@ -88,7 +88,7 @@ def test_sign_conventions():
 @pytest.mark.parametrize(
     "surfaces, axis, expected",
     [
-        # aircraft-data.md "Angular acceleration at 20 deg" (I^-1 M with the paper's inertia, incl. I_xz)
+        # docs/aircraft-data.md "Angular acceleration at 20 deg" (I^-1 M with the paper's inertia, incl. I_xz)
         ((0, 0, DEG20, DEG20, 0, 0), 1, -1.37),  # outer symmetric: q_dot
         ((DEG20, DEG20, 0, 0, 0, 0), 1, 0.17),  # inner symmetric
         ((0, 0, DEG20, -DEG20, 0, 0), 0, 7.35),  # outer differential: p_dot

@@ -9,9 +9,9 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from numpy.testing import assert_allclose
+from reference.plant import aero_moments, forces_moments
 
 from fmus.plant.allocation import allocate_moments, allocation_bounds, virtual_from_surfaces
-from fmus.plant.dynamics import aero_moments, forces_moments
 from fmus.plant.model import build_model, initial_state
 from fmus.plant.params import AircraftParams
 

@@ -7,8 +7,8 @@ from dataclasses import replace
 
 import numpy as np
 import pytest
+from reference.plant import outputs_dict
 
-from fmus.plant.linear import flight_modes, linearise
 from fmus.plant.model import (
     OUTPUT_NAMES,
     DomainError,
@@ -17,11 +17,11 @@ from fmus.plant.model import (
     build_model,
     check_domain,
     initial_state,
-    outputs_dict,
     simulate,
     step,
 )
 from fmus.plant.params import AircraftParams
+from studies.linear import flight_modes, linearise
 
 COL = {n: i for i, n in enumerate(OUTPUT_NAMES)}
 
@@ -63,11 +63,11 @@ def test_outputs_at_t0_are_the_trim(model):
 
 
 def test_linearised_modes_match_aircraft_data(model):
-    """Modes of aircraft-data.md: short period 1.18 rad/s, zeta 0.43; phugoid 0.071 rad/s; Dutch roll 1.10
+    """Modes of docs/aircraft-data.md: short period 1.18 rad/s, zeta 0.43; phugoid 0.071 rad/s; Dutch roll 1.10
     rad/s, zeta 0.28; roll mode 0.14 s; spiral doubling in 354 s."""
     A, B = linearise(model)
     modes = flight_modes(A)
-    rel = 0.10  # the issue's tolerance
+    rel = 0.10  # the modes criterion: within 10 % of the estimate's modes
     assert modes["short_period"].wn == pytest.approx(1.18, rel=rel)
     assert modes["short_period"].zeta == pytest.approx(0.43, rel=rel)
     assert modes["dutch_roll"].wn == pytest.approx(1.10, rel=rel)

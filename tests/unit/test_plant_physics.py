@@ -5,17 +5,12 @@ from __future__ import annotations
 import numpy as np
 import pytest
 from numpy.testing import assert_allclose
+from reference.kinematics import euler_rates
+from reference.kinematics import kinematic_matrix as euler_matrix
+from reference.plant import derivatives_composed, euler_accelerations, forces_moments, outputs_dict
 
-from fmus.plant.dynamics import (
-    derivatives,
-    euler_accelerations,
-    euler_matrix,
-    euler_rates,
-    forces_moments,
-    make_dynamics_constants,
-    skew,
-)
-from fmus.plant.model import build_model, outputs_dict, rk4_step
+from fmus.plant.dynamics import derivatives, make_dynamics_constants, skew
+from fmus.plant.model import build_model, rk4_step
 from fmus.plant.params import AircraftParams, inertia_tensor
 
 
@@ -145,7 +140,7 @@ def test_torque_free_motion_conserves_momentum_and_energy(r_cg):
         theta_max = max(theta_max, abs(x[7]))
     P1, H1, E1 = _invariants(x, p, np.array(r_cg), inertia)
     assert theta_max < np.radians(80)  # Euler angles (and so position) stay well-conditioned
-    # the issue asks for 1e-6 relative; RK4 at 1 ms on 0.3 rad/s rotation is ~1e-12, so 1e-6 has margin
+    # the conservation criterion is 1e-6 relative; RK4 at 1 ms on 0.3 rad/s rotation is ~1e-12, so 1e-6 has margin
     assert abs(E1 - E0) <= 1e-6 * E0
     assert np.linalg.norm(P1 - P0) <= 1e-6 * np.linalg.norm(P0)
     assert np.linalg.norm(H1 - H0) <= 1e-6 * np.linalg.norm(H0)
@@ -238,3 +233,40 @@ def test_lumped_disturbance_matches_d_of_eq8(uncertain_params):
         d_eq8 = np.linalg.solve(IP, bracket)
         D = np.array([out["D_phi"], out["D_theta"], out["D_psi"]])
         assert_allclose(D - F @ X_dot, d_eq8, rtol=1e-8, atol=1e-9)
+
+
+@pytest.mark.parametrize("variant", ["nominal", "uncertain", "aero_off"])
+def test_inlined_derivatives_are_the_composed_physics(variant, uncertain_params):
+    """``derivatives`` (forces, moments, coefficients and the 6x6 product inlined) against
+    ``reference.plant.derivatives_composed`` (``forces_moments``, numpy M^-1 f, P_X^-1 of eq. 6) on random states.
+
+    Tolerance: the two group the same products differently (QS b k_C Cl vs QS (b (k_C Cl)), numpy's dot for the
+    6x6 product); every term is a few ulp off, and the accelerations are differences of forces ~1e5 N over
+    masses ~1e5 kg, so 1e-12 of the largest derivative of each state bounds the rounding.
+    """
+    p = {"nominal": AircraftParams(), "uncertain": uncertain_params}.get(variant)
+    model = build_model(p or AircraftParams(aero_on=False, thrust_on=False))
+    k = model.uncertain if variant == "uncertain" else model.nominal
+    rng = np.random.default_rng(21)
+    got, want = [], []
+    for _ in range(200):
+        x, d = random_state(rng, model), random_deflections(rng)
+        got.append(derivatives(0.0, x, d, k))
+        want.append(derivatives_composed(0.0, x, d, k))
+    got, want = np.array(got), np.array(want)
+    assert_allclose(got, want, rtol=1e-12, atol=1e-12 * np.max(np.abs(want), axis=0).max())
+
+
+def test_unrolled_rk4_is_the_textbook_rk4():
+    """``model.rk4_step`` unrolls the 12-state RK4 update; the same operations in the same order as
+    ``reference.plant.rk4_step``'s loop, so equal to the last bit."""
+    from reference.plant import rk4_step as rk4_reference
+
+    model = build_model(AircraftParams())
+    rng = np.random.default_rng(22)
+    for _ in range(50):
+        x, d0, d1 = random_state(rng, model), random_deflections(rng), random_deflections(rng)
+        d_mid = [0.5 * (a + b) for a, b in zip(d0, d1, strict=True)]
+        h = float(rng.uniform(1e-4, 1e-2))
+        k = model.nominal
+        assert rk4_step(0.3, x, h, d0, d_mid, d1, k) == rk4_reference(0.3, x, h, d0, d_mid, d1, k)

@@ -1,4 +1,4 @@
-"""Trim at the paper's initial condition (12 km, Mach 0.6) against aircraft-data.md's trim check."""
+"""Trim at the paper's initial condition (12 km, Mach 0.6) against docs/aircraft-data.md's trim check."""
 
 from __future__ import annotations
 
@@ -11,14 +11,14 @@ from scipy.optimize import fsolve
 
 from fmus.plant.dynamics import make_dynamics_constants
 from fmus.plant.params import AircraftParams
-from fmus.plant.trim import TrimError, _residual, trim_aircraft
+from fmus.plant.trim import TrimError, trim_aircraft, trim_residual
 
 
 def test_trim_matches_aircraft_data():
     t = trim_aircraft(AircraftParams())
     assert t.solved
     assert t.residual < 1e-10
-    # aircraft-data.md: alpha = 3.85 deg, elevons +0.057 deg, thrust 33.70 kN, drag 33.62 kN, L/D = 31.80
+    # docs/aircraft-data.md: alpha = 3.85 deg, elevons +0.057 deg, thrust 33.70 kN, drag 33.62 kN, L/D = 31.80
     # (values rounded to the digits given; Cm0 = 0.0113 is itself rounded, which moves delta_e by ~0.001 deg)
     assert math.degrees(t.alpha) == pytest.approx(3.85, abs=0.005)
     assert math.degrees(t.delta_e) == pytest.approx(0.057, abs=0.002)
@@ -36,7 +36,7 @@ def test_trim_agrees_with_scipy():
     p = AircraftParams()
     t = trim_aircraft(p)
     k = make_dynamics_constants(p, 0.0, uncertain=False)
-    z = fsolve(lambda z: _residual(z, p, k, t.V), [p.alpha_0, 0.0, 30000.0], xtol=1e-13)
+    z = fsolve(lambda z: trim_residual(z, p, k, t.V), [p.alpha_0, 0.0, 30000.0], xtol=1e-13)
     assert np.allclose(z, [t.alpha, t.delta_e, t.thrust], rtol=1e-8, atol=1e-12)
 
 

@@ -1,0 +1,142 @@
+"""Campaigns on a Dask distributed cluster (optional extra ``cluster``: ``pip install 'ifntsm-cosim[cluster]'``).
+
+``scheduler="local"`` starts a LocalCluster of ``jobs`` worker processes with one thread each (FMU instances are
+used from one thread); any other value is a scheduler address (``tcp://host:8786``). The SSP is read by the client
+and sent to every worker once (``client.scatter(..., broadcast=True)``), so workers need no shared filesystem for
+it; they do need this project installed (same version) to import :mod:`campaigns.worker` and the metrics plug-in.
+``--series`` files are written by the workers under the campaign folder's absolute path: that one needs a shared
+filesystem.
+
+Each worker process keeps one :class:`~campaigns.worker.Runner` (the SSP loaded, FMU instances reused) in
+a module global, keyed by the configuration; a worker plugin closes it when the worker shuts down. Timeouts are
+the Runner's cooperative ones (checked between steps); a run hung inside one FMU call holds its worker.
+"""
+
+from __future__ import annotations
+
+import logging
+import shutil
+import tempfile
+import threading
+import uuid
+from collections.abc import Iterator, Sequence
+from dataclasses import replace
+from pathlib import Path
+
+import dask
+from distributed import Client, KilledWorker, LocalCluster, WorkerPlugin, as_completed, get_worker
+
+from .errors import CampaignError
+from .executor import default_jobs
+from .worker import Runner, RunTask, WorkerConfig, one_line, result
+
+_CACHED: dict[tuple, Runner] = {}
+# A worker started with several threads would run two tasks on one Runner at once: serialize them (the FMUs'
+# Python code holds the GIL anyway, so threads would not run in parallel); start workers with --nthreads 1.
+_LOCK = threading.Lock()
+
+
+def close_cached() -> None:
+    """Close this process's Runner (FMU instances, unpacked SSP)."""
+    for runner in _CACHED.values():
+        runner.close()
+    _CACHED.clear()
+
+
+class CloseRunners(WorkerPlugin):
+    """Closes the worker's cached Runner when the worker shuts down."""
+
+    idempotent = True
+    name = "cosim-campaign-runners"
+
+    def teardown(self, worker) -> None:
+        with _LOCK:
+            close_cached()
+
+
+def run_cached(config: WorkerConfig, task: RunTask) -> dict:
+    """The Dask task: run ``task`` with this worker's Runner for ``config`` (loaded on first use).
+
+    A Runner that cannot load returns ``{"init_error": message}``: the client stops the campaign instead of
+    recording every run as failed for the same reason.
+    """
+    key = config.key()
+    with _LOCK:
+        runner = _CACHED.get(key)
+        if runner is None:
+            close_cached()
+            try:
+                runner = _CACHED[key] = Runner(config, tmp_root=get_worker().local_directory)
+            except Exception as exc:  # task boundary: reported to the client, which stops the campaign
+                return {"run_id": task.run_id, "init_error": one_line(exc)}
+        return runner.run(task)
+
+
+class DaskExecutor:
+    """Runs a campaign's tasks on Dask (see the module docstring); yields results in completion order."""
+
+    def __init__(self, scheduler: str, jobs: int | None = None):
+        if scheduler != "local" and "://" not in scheduler:
+            raise CampaignError(f"--scheduler '{scheduler}': give 'local' or an address such as tcp://host:8786")
+        self.scheduler = scheduler
+        self.jobs = max(1, jobs or default_jobs())
+        self.label = f"Dask LocalCluster ({self.jobs} workers)" if scheduler == "local" else f"Dask at {scheduler}"
+
+    def _connect(self, scratch: str):
+        if self.scheduler == "local":
+            try:
+                with dask.config.set({"temporary-directory": scratch}):  # the scheduler's scratch space too
+                    cluster = LocalCluster(
+                        n_workers=self.jobs,
+                        threads_per_worker=1,
+                        processes=True,
+                        host="127.0.0.1",
+                        dashboard_address=None,
+                        silence_logs=logging.ERROR,
+                        local_directory=scratch,
+                    )
+            except (RuntimeError, OSError) as exc:  # e.g. a worker process that cannot import this project
+                raise CampaignError(f"could not start a Dask LocalCluster: {one_line(exc)}") from None
+            return Client(cluster), cluster
+        try:
+            return Client(self.scheduler, timeout=30), None
+        except (OSError, TimeoutError) as exc:
+            raise CampaignError(f"cannot reach the Dask scheduler at {self.scheduler}: {one_line(exc)}") from None
+
+    def map(self, config: WorkerConfig, tasks: Sequence[RunTask]) -> Iterator[dict]:
+        if not tasks:
+            return
+        path = Path(config.ssp)
+        upload = replace(config, ssp_bytes=path.read_bytes()) if path.is_file() else config
+        scratch = tempfile.mkdtemp(prefix="cosim-dask-")
+        client = cluster = None
+        futures: dict = {}
+        try:
+            client, cluster = self._connect(scratch)
+            client.register_plugin(CloseRunners())
+            [cfg] = client.scatter([upload], broadcast=True)
+            token = uuid.uuid4().hex[:8]
+            for t in tasks:
+                futures[client.submit(run_cached, cfg, t, key=f"cosim-run-{token}-{t.run_id}", pure=False)] = t
+            for fut in as_completed(list(futures)):
+                yield self._outcome(fut, futures.pop(fut))
+        finally:
+            if client is not None:
+                if futures:
+                    client.cancel(list(futures))
+                client.close()
+            if cluster is not None:
+                cluster.close()
+            shutil.rmtree(scratch, ignore_errors=True)
+
+    @staticmethod
+    def _outcome(fut, task: RunTask) -> dict:
+        try:
+            out = fut.result()
+        except KilledWorker as exc:
+            return result(task.run_id, "failed", f"Dask worker died during this run: {one_line(exc)}")
+        except (OSError, TimeoutError) as exc:
+            raise CampaignError(f"lost the Dask cluster: {one_line(exc)}; continue with --resume") from None
+        if "init_error" in out:
+            raise CampaignError(f"a Dask worker could not load the SSP: {out['init_error']}")
+        return out
