@@ -22,7 +22,7 @@ from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
 
-from fmus.build import FMUS, REPO, SSP_SOURCE, BuildError, FmuSpec, build_fmus, bundled_sources, pack_ssp
+from fmus.build import FMUS, HERE, REPO, SSP_SOURCE, BuildError, FmuSpec, build_fmus, bundled_sources, pack_ssp
 from orchestrator import CosimError
 
 DEFAULT_BUILD = REPO / "build" / "fmus"
@@ -51,8 +51,7 @@ class Export:
 
 def fmu_sources(spec: FmuSpec) -> list[Path]:
     """Every file whose content goes into (or shapes) the FMU of ``spec``: what it bundles and the builder."""
-    builder = Path(__file__).resolve().parent
-    return sorted(set(bundled_sources(spec).values())) + [builder / "build.py", builder / "elfpatch.py"]
+    return sorted(set(bundled_sources(spec).values())) + [HERE / "build.py", HERE / "elfpatch.py"]
 
 
 def stale_fmus(build_dir: Path, names: Iterable[str] = tuple(FMUS)) -> list[str]:

@@ -32,7 +32,9 @@ ALLOWED: dict[str, set[str]] = {
     "tests/integration/test_orchestrator_input.py": {"/tmp/evil.txt"},
     "docs/reliability.md": {"/tmp/evil.txt"},
     # this file states the patterns it looks for
-    "tests/docs/test_self_contained.py": {"/work/", "/home/", "/root/", "/Users/", "/tmp/", "../shared"},
+    "tests/docs/test_self_contained.py": {
+        "/work/", "/home/", "/root/", "/Users/", "/tmp/", "../shared", "feasibility.md",
+    },  # fmt: skip
 }
 HISTORY = {"CHANGELOG.md"}  # what changed, per issue: it may name files as they were called then
 
@@ -74,8 +76,8 @@ def offending_lines(name: str, text: str) -> list[str]:
             rest = rest.replace(token, "")
         for m in FORBIDDEN.finditer(rest):
             hits.append(f"{name}:{number}: {m.group(0)!r} in {line.strip()[:100]!r}")
-        if name not in HISTORY and name != "tests/docs/test_self_contained.py":
-            hits += [f"{name}:{number}: cites {m.group(0)} (now docs/prototype.md)" for m in RETIRED.finditer(line)]
+        if name not in HISTORY:
+            hits += [f"{name}:{number}: cites {m.group(0)} (now docs/prototype.md)" for m in RETIRED.finditer(rest)]
     return hits
 
 

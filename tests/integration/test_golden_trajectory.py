@@ -122,7 +122,7 @@ def test_fmus_are_thin_wrappers_of_the_cores(golden_ssp, via_orchestrator):
 
 
 # ------------------------------------------------------------- the plant's inlined hot path, bit for bit
-# ``model.outputs`` and ``allocation.allocate_moments`` inline small functions for speed (issue 9); these compare
+# ``model.outputs`` and ``allocation.allocate_moments`` inline small functions for speed; these compare
 # them with the composition of those functions (``reference.plant``: the FMU ships only the inlined form) on
 # random states: the same operations in the same order give the same doubles, so equality (not a tolerance) is
 # the claim, as in test_plant_model's advance == step.

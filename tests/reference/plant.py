@@ -151,7 +151,7 @@ def derivatives_composed(t: float, x, d, k: DynamicsConstants) -> np.ndarray:
     return np.concatenate([acc, X_dot, v_ned[:2], [-v_ned[2]]])
 
 
-# ------------------------------------------------ the small functions the FMU's hot paths inline (issue 9)
+# ------------------------------------------------------- the small functions the FMU's hot paths inline
 # Moved here from fmus/plant (the FMU never called them as functions); their operations and their order are
 # exactly those of the inlined code, so the compositions below equal it to the last bit.
 

@@ -1,6 +1,6 @@
 """The one ``NAME=VALUE`` parser (orchestrator.params) and the argparse value types every subcommand shares.
 
-Issue 14: four assignment parsers and three sets of argparse validators had grown different rules; these tests pin
+Four assignment parsers and three sets of argparse validators had once grown different rules; these tests pin
 the one left: its accepted names, its messages, and that nothing but the project's error type ever escapes.
 """
 

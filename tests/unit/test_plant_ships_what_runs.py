@@ -1,6 +1,6 @@
 """The plant FMU ships what it runs: every function and class of ``fmus/plant`` is reached from ``slave.py``.
 
-"Ship what runs" (issue 14): a function only the tests call belongs in ``tests/reference/``, not in the FMU
+"Ship what runs" (docs/architecture.md): a function only the tests call belongs in ``tests/reference/``, not in the FMU
 (``tests/fmu/test_bundle.py`` checks the same for whole modules). Read with ``ast``: starting from the slave's
 module-level code and every bundled module's module-level statements (they run at import), a definition is
 reached when a reached body names it, as a bare name or an attribute. Matching by name over-approximates (a
