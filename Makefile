@@ -14,6 +14,7 @@ $(STAMP): pyproject.toml
 
 build: $(STAMP)
 	$(PY) -m fmus.build --dest build/fmus --ssp models.ssp
+	$(PY) -m fmus.build3 --dest build/fmus/fmi3 --ssp models-fmi3.ssp
 
 run: build
 	$(PY) -m orchestrator scenario models.ssp --output-dir results
@@ -21,9 +22,11 @@ run: build
 test: $(STAMP)
 	$(PY) -m pytest -q -p no:cacheprovider tests
 
-# docs/reference/*.md from the FMUs' modelDescriptions (tests/docs/test_reference_fresh.py fails when stale)
+# docs/reference/*.md from the FMUs' modelDescriptions (tests/docs/test_reference_fresh.py fails when stale);
+# docs/reference/fmi3/ from the FMI 3.0 editions' (models-fmi3.ssp, which build makes; test_reference_fmi3.py)
 docs: build
 	$(PY) -m orchestrator doc models.ssp --output-dir docs/reference
+	if [ -f models-fmi3.ssp ]; then $(PY) -m orchestrator doc models-fmi3.ssp --output-dir docs/reference/fmi3; fi
 
 # the README's figure: the attitude plot that `make run` writes
 figure: run

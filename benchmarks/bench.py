@@ -320,6 +320,9 @@ def main_table(rep: Report, ssp: Path, runs: int, stop: float, step: float, lib_
         "fmpy": spawn(dict(base, kind="fmpy", runs=runs, flavour="raw")),
         "fmpy_api": spawn(dict(base, kind="fmpy", runs=runs, flavour="api")),
     }
+    fmi3_ssp = ssp.with_name(ssp.stem + "-fmi3.ssp")  # models-fmi3.ssp: the FMI 3.0 editions (make build)
+    if fmi3_ssp.is_file():
+        res["gs_fmi3"] = spawn(dict(base, ssp=str(fmi3_ssp), kind="cosim", runs=runs))
     lib = [spawn(dict(base, kind="libcosim")) for _ in range(lib_runs)]
     cli = [cli_process(ssp) for _ in range(max(1, min(runs, 3)))]
     w = {k: median(v["walls"]) for k, v in res.items()}
@@ -339,8 +342,15 @@ def main_table(rep: Report, ssp: Path, runs: int, stop: float, step: float, lib_
         _row(label["libcosim"], w["libcosim"], n, stop, max(r["rss_mb"] for r in lib),
              f"+ {median([r['load'] for r in lib]):.2f} s load", [r["walls"][0] for r in lib]),
     ]  # fmt: skip
+    if "gs_fmi3" in res:  # beside 1: the same loop, every FMU its FMI 3.0 edition (docs/fmi3.md#performance)
+        rows.insert(1, _row(f"1 with the FMI 3.0 editions ({fmi3_ssp.name})", w["gs_fmi3"], n, stop,
+                            res["gs_fmi3"]["rss_mb"], "fmi2 calls adapted to fmi3 (ctypes callbacks)",
+                            res["gs_fmi3"]["walls"]))  # fmt: skip
     rep.table(["configuration", "wall [s]", "min-max [s]", "us/step", "RTF", "peak RSS [MiB]", ""], rows)
     rep.out()
+    if "gs_fmi3" in res:
+        rep.out(f"FMI 3.0 / FMI 2.0 (1): {w['gs_fmi3'] / w['gs']:.2f}, "
+                f"{(w['gs_fmi3'] - w['gs']) / n * 1e6:+.1f} us/step")  # fmt: skip
     rep.out(f"ratios: 1/2 = {w['gs'] / w['cores']:.2f}   1/3 = {w['gs'] / w['fmpy']:.2f} (target <= 1.3)   "
             f"1/4 = {w['gs'] / w['libcosim']:.2f} (target <= 0.5)   1j/4 = {w['jacobi'] / w['libcosim']:.2f}   "
             f"FMI layer (1-2)/1 = {(w['gs'] - w['cores']) / w['gs']:.0%} (target <= 15%)")  # fmt: skip

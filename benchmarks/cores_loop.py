@@ -1,16 +1,17 @@
-"""The four cores of models.ssp in one Python loop, without FMI: the in-process speed limit of this code.
+"""The five cores of models.ssp in one Python loop, without FMI: the in-process speed limit of this code.
 
 Reproduces the SSP's closed loop with the orchestrator's Gauss-Seidel semantics exactly (same parameters, same
-order ``command, eso, plant, controller``, same initialization), calling the core functions the FMU slaves
+order ``command, eso, plant, sensors, controller``, same initialization), calling the core functions the FMU slaves
 wrap. Agreement with the orchestrator's trajectory (``tests/integration/test_golden_trajectory.py``) shows
 that the FMUs are thin wrappers. Run: ``.venv/bin/python -m benchmarks.cores_loop [--stop-time 15]``.
 
 Per step, in the orchestrator's order (outputs after ``do_step(t, h)`` are those at t + h):
 
 1. command: references at t + h;
-2. eso: observer over [t, t + h] from the plant's angles at t and the controller's a at t;
+2. eso: observer over [t, t + h] from the measured angles at t and the controller's a at t;
 3. plant: over [t, t + h] with the controller's moment command of t;
-4. controller: law from the references, plant outputs and observer estimate at t + h (direct feedthrough).
+4. sensors: the plant's angles and rates of t + h sampled and measured (direct feedthrough);
+5. controller: law from the references, measured plant outputs and observer estimate at t + h (feedthrough).
 
 At t0 the plant is trimmed, the command gives its t0 references, the controller is evaluated with D_hat = 0 (the
 observer's outputs before its initialization) and the observer starts at z = (angle, 0, 0).
@@ -34,6 +35,9 @@ from fmus.eso.observer import initial_state as eso_initial_state
 from fmus.eso.params import EsoParams
 from fmus.plant.model import OUTPUT_NAMES, advance, build_model, initial_state, outputs, rates_at
 from fmus.plant.params import AircraftParams
+from fmus.sensors.params import SensorParams
+from fmus.sensors.suite import NoiseSource, make_constants, measure, sample
+from fmus.sensors.suite import initial_state as sensor_initial_state
 
 from .scenario import DEFAULT_SSP, GS_ORDER, STEP, STOP_TIME, Scenario, core_params, load_scenario
 
@@ -61,6 +65,7 @@ class Cores:
     law: object  # fmus.controller.law.LawConstants
     eso: object  # fmus.eso.observer.EsoGains
     channels: tuple  # fmus.command.params.ChannelParams per channel
+    sensors: object = None  # fmus.sensors.params.SensorParams (None: perfect sensors)
 
 
 def make_cores(scenario: Scenario) -> Cores:
@@ -73,11 +78,35 @@ def make_cores(scenario: Scenario) -> Cores:
         law=law_constants(core_params(ControllerParams, v["controller"])),
         eso=eso_gains(core_params(EsoParams, v["eso"])),
         channels=command_channels(core_params(CommandParams, v["command"])),
+        sensors=core_params(SensorParams, v["sensors"]),
     )
 
 
 def _eso_row(z) -> tuple[float, ...]:
     return (z[0][0], z[1][0], z[2][0], z[0][1], z[1][1], z[2][1], z[0][2], z[1][2], z[2][2])
+
+
+# plant OUTPUT_NAMES positions of the sensors' nine signals (phi..psi, phi_dot..psi_dot, p, q, r)
+_SENSED = (0, 1, 2, 6, 7, 8, 3, 4, 5)
+
+
+class _Sensors:
+    """The sensor core around the plant's outputs: ``measured(out)`` replaces the nine sensed values."""
+
+    def __init__(self, params, out, step: float):
+        self.noise = NoiseSource(params.seed)
+        c0 = make_constants(params, float("inf"))  # the slave's t0 constants (no step yet)
+        self.state = sensor_initial_state([out[i] for i in _SENSED], c0)
+        self.c = make_constants(params, step)
+        self.m = measure(self.state, c0, self.noise)
+
+    def sample(self, out) -> None:
+        self.state = sample(self.state, [out[i] for i in _SENSED], self.c)
+        self.m = measure(self.state, self.c, self.noise)
+
+    def measured(self, out) -> tuple:
+        m = self.m
+        return (m[0], m[1], m[2], m[6], m[7], m[8], m[3], m[4], m[5], *out[9:])
 
 
 def _control(refs, out, z, c):
@@ -115,8 +144,10 @@ def run_loop(
     out = outputs(model, state, t0, rates)
     cmd_states = command_initial_states(channels, t0)
     refs = references(cmd_states, channels, t0)
-    z = eso_initial_state((out[0], out[1], out[2]))
-    ctrl = _control(refs, out, ((0.0, 0.0, 0.0),) * 3, law)  # D_hat = 0 before the observer's initialization
+    sensors = _Sensors(cores.sensors or SensorParams(), out, step)
+    meas = sensors.measured(out)
+    z = eso_initial_state((meas[0], meas[1], meas[2]))
+    ctrl = _control(refs, meas, ((0.0, 0.0, 0.0),) * 3, law)  # D_hat = 0 before the observer's initialization
     if record is not None:
         record(t0, _row(refs, ctrl, z, out))
     for k in range(n):
@@ -125,11 +156,13 @@ def run_loop(
         cmd_states = advance_states(cmd_states, channels, t, step)
         refs = references(cmd_states, channels, t_next)
         a = ctrl.a
-        z = step_observer(z, (out[0], out[1], out[2]), (a[0], a[1], a[2]), step, gains)
+        z = step_observer(z, (meas[0], meas[1], meas[2]), (a[0], a[1], a[2]), step, gains)
         state = advance(model, state, t, step, ctrl.U_cmd, rates)
         rates = rates_at(model, state, t_next)
         out = outputs(model, state, t_next, rates)
-        ctrl = _control(refs, out, z, law)
+        sensors.sample(out)
+        meas = sensors.measured(out)
+        ctrl = _control(refs, meas, z, law)
         if record is not None and ((k + 1) % record_every == 0 or k + 1 == n):
             record(t_next, _row(refs, ctrl, z, out))
     return n

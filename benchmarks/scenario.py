@@ -18,8 +18,9 @@ STOP_TIME = 15.0  # s, the paper's scenario run (pulses 2-8 s, uncertainty from 
 STEP = 1e-3  # s
 
 # The Gauss-Seidel order the orchestrator derives for models.ssp (benchmarks check it, see ``stepping_order``):
-# plant and eso have no direct feedthrough, the controller reads the t_{k+1} outputs of all three others.
-GS_ORDER = ("command", "eso", "plant", "controller")
+# plant and eso have no direct feedthrough; the sensors pass the plant's t_{k+1} outputs on (feedthrough) and
+# the controller reads the t_{k+1} outputs of all the others.
+GS_ORDER = ("command", "eso", "plant", "sensors", "controller")
 
 
 @dataclass(frozen=True)

@@ -20,7 +20,7 @@ from pathlib import Path
 from orchestrator.cli.types import from_parser, positive_int, positive_number
 
 from .errors import CampaignError
-from .metrics import AUTO, check_name, known_names
+from .metrics import AUTO, UnknownMetric, check_name, known_names
 from .spec import (
     CampaignSpec,
     parse_distribution,
@@ -290,6 +290,8 @@ def cmd_campaign(args) -> int:
     )
     try:
         res = run_campaign(args.ssp, spec, folder, options)
+    except UnknownMetric as exc:  # a misspelt --require: a usage error, found before the first run
+        return _usage_error(args, str(exc))
     except KeyboardInterrupt:
         n = bar.finished
         print(f"campaign stopped: {n} of {bar.total} runs are in {folder}; continue with --resume", file=sys.stderr)

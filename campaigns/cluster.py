@@ -14,8 +14,10 @@ the Runner's cooperative ones (checked between steps); a run hung inside one FMU
 
 from __future__ import annotations
 
+import contextlib
 import logging
 import shutil
+import signal
 import tempfile
 import threading
 import uuid
@@ -65,11 +67,27 @@ def run_cached(config: WorkerConfig, task: RunTask) -> dict:
         runner = _CACHED.get(key)
         if runner is None:
             close_cached()
+            scratch = get_worker().local_directory
+            tempfile.tempdir = scratch  # unpacked SSPs go under the worker's scratch space, removed with it
             try:
-                runner = _CACHED[key] = Runner(config, tmp_root=get_worker().local_directory)
+                runner = _CACHED[key] = Runner(config, tmp_root=scratch)
             except Exception as exc:  # task boundary: reported to the client, which stops the campaign
                 return {"run_id": task.run_id, "init_error": one_line(exc)}
         return runner.run(task)
+
+
+@contextlib.contextmanager
+def _sigint_ignored():
+    """SIGINT ignored while the LocalCluster starts its processes (they keep it ignored: a Ctrl-C at the terminal
+    reaches the whole process group, and workers interrupted mid-task printed tracebacks and left their folders)."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    old = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, old)
 
 
 class DaskExecutor:
@@ -84,8 +102,8 @@ class DaskExecutor:
 
     def _connect(self, scratch: str):
         if self.scheduler == "local":
-            try:
-                with dask.config.set({"temporary-directory": scratch}):  # the scheduler's scratch space too
+            try:  # workers inherit an ignored SIGINT: a Ctrl-C stops the client, which stops them cleanly
+                with _sigint_ignored(), dask.config.set({"temporary-directory": scratch}):
                     cluster = LocalCluster(
                         n_workers=self.jobs,
                         threads_per_worker=1,

@@ -18,6 +18,7 @@ campaign computes the same metrics.
 
 from __future__ import annotations
 
+import fnmatch
 import importlib
 import re
 from collections.abc import Callable, Collection, Mapping, Sequence
@@ -25,6 +26,8 @@ from dataclasses import dataclass
 from importlib.metadata import EntryPoint, entry_points
 
 import numpy as np
+
+from orchestrator import did_you_mean
 
 from .errors import CampaignError
 
@@ -56,6 +59,13 @@ class MetricsPlugin:
         Metrics shown by default in the scatter plot and the comparison table: the first three of these that a
         campaign has, or ``focus(names) -> names`` for a rule of its own.
     description : str
+    names : callable, optional
+        ``names(recorded) -> names``: every metric ``compute`` may return for a run that records the variables
+        ``recorded`` (``component.variable``). Lets a campaign check ``--require``, ``--worst-by`` and
+        ``--plot-metric`` before its first run; ``None``: not checked.
+    describe : callable, optional
+        ``describe(name) -> str``: the metric in words with its unit, for figure labels ("settling time,
+        pitch [s]"); ``None``: the name, with the unit its ``_deg``/``_deg_s`` suffix says.
     """
 
     name: str
@@ -64,6 +74,8 @@ class MetricsPlugin:
     needs: tuple[str, ...] = ()
     focus: tuple[str, ...] | Callable[[Sequence[str]], Sequence[str]] = ()
     description: str = ""
+    names: Callable[[Sequence[str]], Sequence[str]] | None = None
+    describe: Callable[[str], str] | None = None
 
     def default_focus(self, names: Sequence[str]) -> list[str]:
         """The focus metrics among ``names`` (the metrics a campaign computed, in table order)."""
@@ -105,10 +117,26 @@ def generic_metrics(data: np.ndarray, params: Params) -> dict[str, float]:
     return out
 
 
+def generic_names(recorded: Sequence[str]) -> list[str]:
+    """The names :func:`generic_metrics` returns for a run recording ``recorded``."""
+    return [f"{metric_stem(v)}_{k}" for v in recorded for k in ("final", "min", "max", "rms")]
+
+
+_GENERIC_WORDS = {"final": "final value", "min": "minimum", "max": "maximum", "rms": "RMS"}
+
+
+def generic_describe(name: str) -> str:
+    """``gain_y_max`` -> "maximum of gain_y" (units: those of the variable, which the campaign does not know)."""
+    stem, _, kind = name.rpartition("_")
+    return f"{_GENERIC_WORDS[kind]} of {stem}" if kind in _GENERIC_WORDS and stem else name
+
+
 GENERIC = MetricsPlugin(
     "generic",
     generic_metrics,
     description="per recorded output: final value, minimum, maximum, RMS",
+    names=generic_names,
+    describe=generic_describe,
 )
 BUILT_IN = {"generic": GENERIC}
 
@@ -178,3 +206,28 @@ def choose_plugin(name: str, outputs: Collection[str]) -> str:
         if load_plugin(ep_name).applies_to(outputs):
             return ep_name
     return "generic"
+
+
+class UnknownMetric(CampaignError):
+    """A metric name (``--require``, ``--worst-by``, ``--plot-metric``) the campaign's plug-in never computes: a
+    usage error, raised before the first run (the CLI exits 2)."""
+
+
+def check_metric_names(plugin: MetricsPlugin, outputs: Sequence[str], used: Sequence[tuple[str, str]]) -> None:
+    """Raise :class:`UnknownMetric` when a name of ``used`` (``(option, metric)`` pairs) is not among the metrics
+    ``plugin`` computes for an SSP with ``outputs`` (``component.variable``, the variables a run records when
+    the plug-in asks for every output). A plug-in without ``names`` is not checked."""
+    if plugin.names is None or not used:
+        return
+    recorded = outputs if plugin.required_variables is None else _matching(outputs, plugin.required_variables)
+    known = list(dict.fromkeys(plugin.names(recorded)))
+    for option, name in used:
+        if name not in known:
+            raise UnknownMetric(
+                f"{option}: the '{plugin.name}' metrics have no '{name}'{did_you_mean(name, known)}; "
+                f"they are: {', '.join(known)}"
+            )
+
+
+def _matching(outputs: Sequence[str], patterns: Sequence[str]) -> list[str]:
+    return [o for o in outputs if any(fnmatch.fnmatchcase(o, p) for p in patterns)]

@@ -9,7 +9,8 @@ kept in rad, :data:`campaigns.worker.ATTITUDE`).
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+import textwrap
+from collections.abc import Callable, Sequence
 from pathlib import Path
 
 import numpy as np
@@ -36,37 +37,90 @@ def _save(fig, path: Path) -> Path:
     return path
 
 
-def plot_histograms(path: Path, names: Sequence[str], by_variant: dict) -> Path | None:
-    """One panel per metric, the variants overlaid (non-finite values counted in the legend)."""
+def metric_label(name: str, describe: Callable[[str], str] | None = None) -> str:
+    """A metric in words with its unit: the plug-in's ``describe``, else the name and its suffix's unit."""
+    if describe is not None:
+        return describe(name)
+    for suffix, unit in (("_deg_s", "deg/s"), ("_deg", "deg")):
+        if name.endswith(suffix):
+            return f"{name[: -len(suffix)]} [{unit}]"
+    return name
+
+
+def _bins(finite: np.ndarray) -> np.ndarray:
+    """Histogram edges; a (nearly) constant metric gets a small window around its value, so that the ticks
+    read as numbers and not as an offset plus 1e-10 steps."""
+    lo, hi = float(finite.min()), float(finite.max())
+    if hi - lo <= 1e-9 * max(abs(lo), abs(hi), 1e-300):
+        half = abs(lo) * 1e-2 if lo != 0.0 else 1.0  # +-1 % (or +-1 around a metric that is always 0)
+        return np.linspace(lo - half, hi + half, 6)
+    return np.histogram_bin_edges(finite, bins=min(30, max(5, int(math.sqrt(finite.size)))))
+
+
+def _save_with_legend(fig, path: Path, handles, labels, title: bool = False) -> Path:
+    """One legend for the figure, above the axes (it never covers data), then write."""
+    height = fig.get_figheight()
+    head = 0.3 if title else 0.0
+    if labels:
+        fig.legend(handles, labels, loc="upper center", ncol=min(len(labels), 3), fontsize=7, frameon=False,
+                   bbox_to_anchor=(0.5, 1.0 - head / height))  # fmt: skip
+    rows = -(-len(labels) // 3) if labels else 0
+    fig.tight_layout(rect=(0.0, 0.0, 1.0, 1.0 - (head + 0.18 * rows + 0.05) / height))
+    fig.savefig(path, dpi=100)
+    _plt().close(fig)
+    return path
+
+
+def plot_histograms(
+    path: Path, names: Sequence[str], by_variant: dict, describe: Callable[[str], str] | None = None
+) -> Path | None:
+    """One panel per metric (its name in words and unit on the x axis), the variants overlaid, one legend for
+    the figure above the panels (non-finite values counted there)."""
     shown = [m for m in names if any(np.isfinite(ok_values(rs, m)).any() for rs in by_variant.values())]
     if not shown:
         return None
     plt = _plt()
+    from matplotlib.ticker import MaxNLocator
+
     ncol = min(4, len(shown))
     nrow = math.ceil(len(shown) / ncol)
-    fig, axes = plt.subplots(nrow, ncol, figsize=(3.6 * ncol, 2.6 * nrow), squeeze=False)
+    fig, axes = plt.subplots(nrow, ncol, figsize=(4.0 * ncol, 2.7 * nrow + 0.5), squeeze=False)
     for ax, m in zip(axes.flat, shown, strict=False):
         finite = np.concatenate([x[np.isfinite(x)] for x in (ok_values(rs, m) for rs in by_variant.values())])
-        bins = np.histogram_bin_edges(finite, bins=min(30, max(5, int(math.sqrt(finite.size)))))
+        bins = _bins(finite)
         for v, rs in by_variant.items():
             x = ok_values(rs, m)
             n_inf = int(np.sum(~np.isfinite(x)))
-            label = v + (f" ({n_inf} inf)" if n_inf else "")
-            ax.hist(x[np.isfinite(x)], bins=bins, histtype="step", lw=1.3, label=label)
-        ax.set_title(m, fontsize=9)
+            ax.hist(
+                x[np.isfinite(x)], bins=bins, histtype="step", lw=1.3, label=v + (f" ({n_inf} inf)" if n_inf else "")
+            )
+        ax.set_xlabel(textwrap.fill(metric_label(m, describe), 38), fontsize=8)
+        ax.set_ylabel("runs", fontsize=8)
+        ax.ticklabel_format(axis="x", useOffset=False)
+        ax.xaxis.set_major_locator(MaxNLocator(4))
         ax.tick_params(labelsize=7)
-        ax.legend(fontsize=6)
     for ax in list(axes.flat)[len(shown) :]:
         ax.set_visible(False)
-    return _save(fig, path)
+    handles, labels = axes[0, 0].get_legend_handles_labels()
+    fig.legend(handles, labels, loc="upper center", ncol=min(len(labels), 4), fontsize=8, frameon=False)
+    fig.tight_layout(rect=(0.0, 0.0, 1.0, 1.0 - 0.35 / fig.get_figheight()))
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+    return path
 
 
-def plot_scatter(path: Path, focus: Sequence[str], params: Sequence[str], by_variant: dict) -> Path | None:
+def plot_scatter(
+    path: Path,
+    focus: Sequence[str],
+    params: Sequence[str],
+    by_variant: dict,
+    describe: Callable[[str], str] | None = None,
+) -> Path | None:
     """Each focus metric against each sampled parameter, one colour per variant."""
     if not focus or not params:
         return None
     plt = _plt()
-    fig, axes = plt.subplots(len(focus), len(params), figsize=(3.2 * len(params), 2.6 * len(focus)), squeeze=False)
+    fig, axes = plt.subplots(len(focus), len(params), figsize=(3.4 * len(params), 2.6 * len(focus) + 0.4), squeeze=False)
     for i, m in enumerate(focus):
         for j, p in enumerate(params):
             ax = axes[i, j]
@@ -77,11 +131,10 @@ def plot_scatter(path: Path, focus: Sequence[str], params: Sequence[str], by_var
                     xs, ys = zip(*pts, strict=True)
                     ax.scatter(xs, ys, s=8, alpha=0.6, label=v)
             ax.set_xlabel(p, fontsize=8)
-            ax.set_ylabel(m, fontsize=8)
+            ax.set_ylabel(textwrap.fill(metric_label(m, describe), 30), fontsize=8)
+            ax.ticklabel_format(useOffset=False)
             ax.tick_params(labelsize=7)
-    if axes[0, 0].get_legend_handles_labels()[0]:
-        axes[0, 0].legend(fontsize=7)
-    return _save(fig, path)
+    return _save_with_legend(fig, path, *axes[0, 0].get_legend_handles_labels())
 
 
 def plot_envelope(path: Path, folder: CampaignFolder, by_variant: dict) -> Path | None:
@@ -105,9 +158,9 @@ def plot_envelope(path: Path, folder: CampaignFolder, by_variant: dict) -> Path 
             t = arrays[0][0, :n]
             lines = ax.plot(t, np.median(y, axis=0), lw=1.1, label=f"{v} (median of {len(arrays)})")
             ax.fill_between(t, y.min(axis=0), y.max(axis=0), color=lines[0].get_color(), alpha=0.25, lw=0)
-        ax.set_ylabel(f"{ch}_deg ({name})")
+        ax.set_ylabel(f"{name} angle {ch} [deg]")
+        ax.ticklabel_format(axis="y", useOffset=False)
         ax.grid(True, alpha=0.3)
-    axes[0].legend(fontsize=7, loc="best")
-    axes[0].set_title("Envelope (min-max band) of the attitude responses")
-    axes[-1].set_xlabel("time (s)")
-    return _save(fig, path)
+    axes[-1].set_xlabel("time [s]")
+    fig.suptitle("Envelope (min-max band) of the attitude responses", fontsize=11)
+    return _save_with_legend(fig, path, *axes[0].get_legend_handles_labels(), title=True)

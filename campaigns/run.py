@@ -27,6 +27,7 @@ from __future__ import annotations
 import hashlib
 import time
 from collections import Counter
+from collections.abc import Sequence
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Protocol
@@ -35,7 +36,7 @@ from orchestrator import ValidationError, load_ssp, make_grid, parameter_layers
 
 from .errors import CampaignError
 from .executor import LocalExecutor
-from .metrics import AUTO, choose_plugin, load_plugin
+from .metrics import AUTO, check_metric_names, choose_plugin, load_plugin
 from .spec import CampaignSpec, Requirement, RunSpec, resolve_spec
 from .store import CampaignFolder
 from .summary import Summary, write_summary
@@ -148,14 +149,16 @@ def make_executor(scheduler: str | None, jobs: int | None):
     return DaskExecutor(scheduler, jobs)
 
 
-def prepare_spec(ssp: str | Path, spec: CampaignSpec) -> CampaignSpec:
-    """Check ``spec`` against the SSP (names, time grid, fixed and variant values, metrics plug-in); return it
-    resolved (qualified names, sampled types, the plug-in chosen for ``auto``, the SSP's digest)."""
+def prepare_spec(ssp: str | Path, spec: CampaignSpec, metrics_used: Sequence[tuple[str, str]] = ()) -> CampaignSpec:
+    """Check ``spec`` against the SSP (names, time grid, fixed and variant values, metrics plug-in, the metric
+    names ``metrics_used`` as ``(option, name)``); return it resolved (qualified names, sampled types, the
+    plug-in chosen for ``auto``, the SSP's digest)."""
     if not Path(ssp).exists():
         raise CampaignError(f"{ssp}: no such SSP file or folder")
     with load_ssp(ssp, parameter_sets=load_sets(spec.parameter_sets)) as system:
         spec = resolve_spec(spec, system)
         spec = replace(spec, metrics=choose_plugin(spec.metrics, set(system.variable_names())))
+        check_metric_names(load_plugin(spec.metrics), system.variable_names(), metrics_used)
         exp = system.experiment
         stop = spec.stop_time if spec.stop_time is not None else exp.stop
         step = spec.step if spec.step is not None else exp.step
@@ -172,6 +175,12 @@ def prepare_spec(ssp: str | Path, spec: CampaignSpec) -> CampaignSpec:
                 where = f"variant '{v.label}'" if v.params else "--param"
                 raise CampaignError(f"{where}: {'; '.join(exc.problems)}") from None
     return replace(spec, ssp_sha256=inputs_digest(ssp, spec.parameter_sets))
+
+
+def _metrics_used(o: CampaignOptions) -> list[tuple[str, str]]:
+    """The metric names the options refer to, with the option that names each (checked before the first run)."""
+    used = [("--require", q.metric) for q in o.requires] + [("--plot-metric", m) for m in o.focus]
+    return used + ([("--worst-by", o.worst_by)] if o.worst_by else [])
 
 
 def _finished(rec: dict | None, retry_failed: bool) -> bool:
@@ -211,10 +220,14 @@ def _worker_config(ssp: str | Path, spec: CampaignSpec, folder: CampaignFolder, 
 
 def _open_folder(output_dir: str | Path, spec: CampaignSpec, options: CampaignOptions) -> CampaignFolder:
     folder = CampaignFolder(output_dir)
-    if options.resume:
-        folder.reopen(spec)
-    else:
-        folder.create(spec, options.overwrite)
+    try:
+        if options.resume:
+            folder.reopen(spec)
+        else:
+            folder.create(spec, options.overwrite)
+    except BaseException:
+        folder.unlock()
+        raise
     return folder
 
 
@@ -227,9 +240,17 @@ def run_campaign(
     """
     if options.resume and spec.metrics == AUTO:
         spec = replace(spec, metrics=CampaignFolder(output_dir).stored_metrics() or AUTO)
-    spec = prepare_spec(ssp, spec)
+    spec = prepare_spec(ssp, spec, _metrics_used(options))
     executor = make_executor(options.scheduler, options.jobs)  # before any file: a bad --scheduler writes nothing
-    folder = _open_folder(output_dir, spec, options)
+    folder = _open_folder(output_dir, spec, options)  # locked: a second process working here is refused
+    try:
+        return _run_locked(spec, folder, executor, ssp, options)
+    finally:
+        folder.unlock()
+
+
+def _run_locked(spec: CampaignSpec, folder: CampaignFolder, executor, ssp, options: CampaignOptions) -> CampaignResult:
+    """The body of :func:`run_campaign`, with the folder locked."""
     runs = spec.runs()
     by_id = {r.run_id: r for r in runs}
     records = folder.read_journal()
@@ -277,5 +298,14 @@ def _summarize(
     plugin = load_plugin(spec.metrics)
     o = options
     return write_summary(
-        folder, spec, runs, records, o.requires, o.worst_by, o.focus, o.plots, default_focus=plugin.default_focus
+        folder,
+        spec,
+        runs,
+        records,
+        o.requires,
+        o.worst_by,
+        o.focus,
+        o.plots,
+        default_focus=plugin.default_focus,
+        describe=plugin.describe,
     )

@@ -2,6 +2,8 @@
 
 Layout of ``--output-dir``::
 
+    .lock            held (flock) by the process working in the folder: a second one (a concurrent --resume)
+                     is refused instead of running the same runs again
     spec.json        the CampaignSpec, with the metrics plug-in used (resume refuses a different one)
     samples.csv      the sample design (resume refuses it if regenerating it gives other values)
     journal.jsonl    one JSON line per finished run, in completion order, flushed and fsynced as it comes
@@ -14,7 +16,9 @@ Layout of ``--output-dir``::
     series/          <run_id>.csv: full time series (--series)
     summary.md, *.png
 
-Floats in runs.csv are written with ``repr`` (they read back to the same double), so two campaigns with the same
+Every file but the journal is written under a temporary name in the folder and renamed; a write that fails (a
+full disk) removes its temporary file and stops the campaign with one line, the journal intact (resume continues
+it). Floats in runs.csv are written with ``repr`` (they read back to the same double), so two campaigns with the same
 spec give byte-identical tables whatever the number of workers or the executor.
 """
 
@@ -28,6 +32,11 @@ import shutil
 from collections.abc import Iterable, Sequence
 from pathlib import Path
 
+try:
+    import fcntl as _fcntl
+except ImportError:  # pragma: no cover - not on Windows: no folder lock
+    _fcntl = None
+
 import numpy as np
 
 from .errors import CampaignError
@@ -35,6 +44,8 @@ from .spec import CampaignSpec, RunSpec, design_csv, format_value
 
 OWN_FILES = ("spec.json", "samples.csv", "journal.jsonl", "runs.csv", "runs.parquet", "timings.csv", "summary.md")
 OWN_DIRS = ("attitude", "series")
+LOCK_NAME = ".lock"
+_HELD: dict[tuple[int, str], list] = {}  # (pid, folder) -> [lock fd, holders in this process]
 FIGURES = ("histograms.png", "scatter.png", "envelope.png")
 
 
@@ -52,11 +63,59 @@ class CampaignFolder:
         self.attitude_dir = self.path / "attitude"
         self.series_dir = self.path / "series"
         self._journal = None
+        self._lock_fd: int | None = None
+
+    def lock(self) -> None:
+        """Hold the folder for this process (``.lock``, flock); CampaignError if another process holds it.
+
+        Per process, not per object: several CampaignFolder objects of one process share the lock.
+        """
+        if self._lock_fd is not None or _fcntl is None:
+            return
+        key = (os.getpid(), os.path.realpath(self.path))
+        if key in _HELD:
+            _HELD[key][1] += 1
+            self._lock_fd = _HELD[key][0]
+            return
+        try:
+            self.path.mkdir(parents=True, exist_ok=True)
+            fd = os.open(self.path / LOCK_NAME, os.O_RDWR | os.O_CREAT, 0o666)
+        except OSError as exc:
+            raise CampaignError(f"{self.path}: cannot use the campaign folder ({exc.strerror})") from None
+        try:
+            _fcntl.flock(fd, _fcntl.LOCK_EX | _fcntl.LOCK_NB)
+        except OSError:
+            holder = os.pread(fd, 64, 0).decode(errors="replace").strip()
+            os.close(fd)
+            who = f" (pid {holder})" if holder else ""
+            raise CampaignError(
+                f"{self.path}: another cosim process{who} is working in this campaign folder; wait for it to end "
+                "(then --resume) or use another --output-dir"
+            ) from None
+        os.ftruncate(fd, 0)
+        os.pwrite(fd, f"{os.getpid()}\n".encode(), 0)
+        _HELD[key] = [fd, 1]
+        self._lock_fd = fd
+
+    def unlock(self) -> None:
+        """Let the folder go (the last holder in this process releases the flock; the file stays: removing it
+        would race with a process about to lock it)."""
+        if self._lock_fd is None:
+            return
+        self._lock_fd = None
+        key = (os.getpid(), os.path.realpath(self.path))
+        held = _HELD.get(key)
+        if held is not None:
+            held[1] -= 1
+            if held[1] <= 0:
+                del _HELD[key]
+                os.close(held[0])
 
     # -- creating and reopening
 
     def create(self, spec: CampaignSpec, overwrite: bool = False) -> None:
         """Start a new campaign here; refuse to mix with another one unless ``overwrite``."""
+        self.lock()
         if self.spec_path.exists() or self.journal_path.exists():
             if not overwrite:
                 raise CampaignError(
@@ -73,6 +132,7 @@ class CampaignFolder:
 
     def reopen(self, spec: CampaignSpec) -> None:
         """Continue the campaign here: the stored spec and design must be those of ``spec``."""
+        self.lock()
         if not self.spec_path.is_file():
             raise CampaignError(f"{self.path}: no campaign to resume (no spec.json); start it without --resume")
         try:
@@ -133,17 +193,33 @@ class CampaignFolder:
             self.attitude_dir.mkdir(exist_ok=True)
             path = self.attitude_dir / f"{rec['run_id']:06d}.npy"
             tmp = path.with_suffix(".tmp.npy")
-            np.save(tmp, attitude)
-            os.replace(tmp, path)
+            try:
+                np.save(tmp, attitude)
+                os.replace(tmp, path)
+            except OSError as exc:
+                tmp.unlink(missing_ok=True)
+                raise _write_error(path, exc, self.journal_path) from None
         if self._journal is None:
-            self._journal = open(self.journal_path, "a", encoding="utf-8")
-        self._journal.write(json.dumps(rec) + "\n")  # key order kept: it orders the metric columns
-        self._journal.flush()
-        os.fsync(self._journal.fileno())
+            self._journal = open(self.journal_path, "ab")
+        line = (json.dumps(rec) + "\n").encode("utf-8")  # key order kept: it orders the metric columns
+        size = self._journal.tell()
+        try:
+            self._journal.write(line)
+            self._journal.flush()
+            os.fsync(self._journal.fileno())
+        except OSError as exc:  # the line is torn or absent: cut the journal back to its last whole line
+            self._journal.close()
+            self._journal = None
+            with open(self.journal_path, "r+b") as f:
+                f.truncate(size)
+            raise _write_error(self.journal_path, exc, self.journal_path) from None
 
     def close(self) -> None:
         if self._journal is not None:
-            self._journal.close()
+            try:
+                self._journal.close()
+            except OSError:
+                pass  # every line was flushed and fsynced as it came
             self._journal = None
 
     def attitude(self, run_id: int) -> np.ndarray | None:
@@ -189,10 +265,22 @@ def _csv_text(columns: Sequence[str], rows: Iterable[Sequence]) -> str:
     return buf.getvalue()
 
 
+def _write_error(path: Path, exc: OSError, journal: Path) -> CampaignError:
+    return CampaignError(
+        f"{path}: cannot write ({exc.strerror or exc}); every finished run is in {journal}: free some space and "
+        "continue with --resume"
+    )
+
+
 def _write_atomic(path: Path, text: str) -> None:
+    """Write ``path`` under a temporary name, then rename; on failure remove the temporary file (CampaignError)."""
     tmp = path.with_name(path.name + ".tmp")
-    tmp.write_text(text, encoding="utf-8")
-    os.replace(tmp, path)
+    try:
+        tmp.write_text(text, encoding="utf-8")
+        os.replace(tmp, path)
+    except OSError as exc:
+        tmp.unlink(missing_ok=True)
+        raise _write_error(path, exc, path.with_name("journal.jsonl")) from None
 
 
 def write_parquet(path: Path, columns: Sequence[str], rows: Sequence[Sequence]) -> Path | None:
@@ -213,6 +301,10 @@ def write_parquet(path: Path, columns: Sequence[str], rows: Sequence[Sequence]) 
         else:
             arrays[name] = pa.array([None if x is None else str(x) for x in col], type=pa.string())
     tmp = path.with_name(path.name + ".tmp")
-    pq.write_table(pa.table(arrays), tmp)
-    os.replace(tmp, path)
+    try:
+        pq.write_table(pa.table(arrays), tmp)
+        os.replace(tmp, path)
+    except OSError as exc:
+        tmp.unlink(missing_ok=True)
+        raise _write_error(path, exc, path.with_name("journal.jsonl")) from None
     return path

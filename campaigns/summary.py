@@ -185,8 +185,11 @@ def write_summary(
     focus: Sequence[str] = (),
     plots: bool = True,
     default_focus: DefaultFocus | None = None,
+    describe: Callable[[str], str] | None = None,
 ) -> Summary:
-    """Write summary.md and (``plots``) histograms.png, scatter.png, envelope.png into the folder."""
+    """Write summary.md and (``plots``) histograms.png, scatter.png, envelope.png into the folder.
+
+    ``describe(metric) -> text``: the metric in words with its unit for the figures' labels (the plug-in's)."""
     text = summary_text(spec, runs, records, requires, worst_by, focus, default_focus)
     figures: list[Path] = []
     if plots:
@@ -195,8 +198,8 @@ def write_summary(
         chosen = focus_metrics(names, requires, focus, default_focus)
         for fig in (
             plot_envelope(folder.path / "envelope.png", folder, groups),
-            plot_histograms(folder.path / "histograms.png", names, groups),
-            plot_scatter(folder.path / "scatter.png", chosen, spec.sampled_names, groups),
+            plot_histograms(folder.path / "histograms.png", names, groups, describe),
+            plot_scatter(folder.path / "scatter.png", chosen, spec.sampled_names, groups, describe),
         ):
             if fig is not None:
                 figures.append(fig)

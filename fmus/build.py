@@ -12,14 +12,16 @@ slave imports).
 
 After pythonfmu writes the FMU, :func:`postprocess_model_description` adds what pythonfmu leaves out and
 ``fmpy validate`` asks for: units with ``<UnitDefinitions>``, a description on every variable, ``discrete``
-variability for Integer/Boolean signals, real output ``dependencies`` and ``<InitialUnknowns>``.
+variability for Integer/Boolean signals, real output ``dependencies`` and ``<InitialUnknowns>``; and
+:func:`rewrite_fmu` makes the FMU self-loading (:mod:`fmus.selfload`: it finds and starts its Python itself,
+in any host).
 
 A library: the ``cosim build`` and ``cosim export`` subcommands are in :mod:`fmus.cli`. Its own command line,
 which :func:`build_fmus` also uses to build each FMU in a fresh process::
 
-    python -m fmus.build --dest build/fmus            # all four FMUs, in parallel processes
+    python -m fmus.build --dest build/fmus            # all five FMUs, in parallel processes
     python -m fmus.build --dest build/fmus plant      # one of them
-    python -m fmus.build --dest build/fmus --ssp models.ssp   # all four, then pack models.ssp
+    python -m fmus.build --dest build/fmus --ssp models.ssp   # all five, then pack models.ssp
 """
 
 from __future__ import annotations
@@ -41,6 +43,7 @@ from pathlib import Path
 from xml.etree import ElementTree as ET
 
 from fmus.elfpatch import disable_pythonfmu_exit_hook
+from fmus.selfload import SelfLoadError, make_self_loading_entries
 from orchestrator import CosimError
 
 HERE = Path(__file__).resolve().parent
@@ -69,7 +72,7 @@ class FmuSpec:
     package: str
     model_identifier: str
     modules: tuple[str, ...]
-    shared: tuple[str, ...] = ("fmi_support.py",)
+    shared: tuple[str, ...] = ("fmi_support.py", "slave_common.py")
 
 
 FMUS: dict[str, FmuSpec] = {
@@ -88,14 +91,14 @@ FMUS: dict[str, FmuSpec] = {
             "params.py",
             "trim.py",
         ),
-        ("fmi_support.py", "kinematics.py"),
+        ("fmi_support.py", "kinematics.py", "slave_common.py"),
     ),
     "controller": FmuSpec(
         "controller",
         "ifntsm_controller",
         "IfntsmController",
         ("__init__.py", "law.py", "params.py", "surfaces.py"),
-        ("fmi_support.py", "kinematics.py"),
+        ("fmi_support.py", "kinematics.py", "slave_common.py"),
     ),
     "eso": FmuSpec("eso", "ifntsm_eso", "NonlinearEso", ("__init__.py", "observer.py", "params.py")),
     "command": FmuSpec(
@@ -104,6 +107,7 @@ FMUS: dict[str, FmuSpec] = {
         "AttitudeCommand",
         ("__init__.py", "generator.py", "params.py", "prefilter.py", "signals.py"),
     ),
+    "sensors": FmuSpec("sensors", "ifntsm_sensors", "SensorSuite", ("__init__.py", "params.py", "suite.py")),
 }
 
 # FMI unit name -> SI base-unit exponents (kg, m, s, A, K, mol, cd, rad), for <UnitDefinitions>.
@@ -111,6 +115,8 @@ UNITS: dict[str, dict[str, int]] = {
     "rad": {"rad": 1},
     "rad/s": {"rad": 1, "s": -1},
     "rad/s2": {"rad": 1, "s": -2},
+    "rad2.s": {"rad": 2, "s": 1},
+    "rad2/s": {"rad": 2, "s": -1},
     "1/rad": {"rad": -1},
     "1/s": {"s": -1},
     "1/s2": {"s": -2},
@@ -226,6 +232,8 @@ def postprocess_model_description(xml: bytes, variables: Sequence, model_descrip
         type_node = sv[0]
         if type_node.tag == "Real" and var.unit:
             type_node.set("unit", var.unit)
+        for key, text in var.limit_attributes().items():  # the range the model accepts (Real, Integer)
+            type_node.set(key, text)
     used_units = [v.unit for v in variables if v.unit and v.kind is float]
     if used_units:
         pos = list(root).index(root.find("CoSimulation")) + 1
@@ -271,11 +279,13 @@ def write_reproducible_zip(path: Path, entries: dict[str, bytes]) -> None:
     tmp.replace(path)
 
 
-def rewrite_fmu(fmu: Path, transform) -> None:
+def rewrite_fmu(fmu: Path, transform, self_loading: bool = True) -> None:
     """Replace modelDescription.xml inside ``fmu`` by ``transform(old_bytes)``, keeping every other entry.
 
-    The guid becomes a hash of the FMU's content and the generation date is dropped, so that rebuilding the
-    same sources gives a byte-identical FMU (models.ssp is rebuilt, not committed).
+    The linux64 binary gets pythonfmu's exit hook disabled (:mod:`fmus.elfpatch`) and, with ``self_loading``,
+    the self-loading shim in front of it (:func:`fmus.selfload.make_self_loading_entries`: any host loads the
+    FMU without setting up Python). The guid becomes a hash of the FMU's content and the generation date is
+    dropped, so that rebuilding the same sources gives a byte-identical FMU (models.ssp is rebuilt, not committed).
     """
     with zipfile.ZipFile(fmu) as zin:
         entries = {i.filename: zin.read(i.filename) for i in zin.infolist() if not i.is_dir()}
@@ -284,6 +294,14 @@ def rewrite_fmu(fmu: Path, transform) -> None:
             entries[name] = disable_pythonfmu_exit_hook(entries[name])
     xml = transform(entries.pop("modelDescription.xml"))
     root = ET.fromstring(xml)
+    if self_loading:
+        cosim = root.find("CoSimulation")
+        if cosim is None or not cosim.get("modelIdentifier"):
+            raise BuildError(f"{fmu.name}: modelDescription has no CoSimulation modelIdentifier")
+        try:
+            make_self_loading_entries(entries, cosim.get("modelIdentifier"))
+        except SelfLoadError as exc:
+            raise BuildError(f"{fmu.name}: {exc}") from None
     root.attrib.pop("generationDateAndTime", None)
     root.set("guid", "")
     digest = hashlib.sha256()

@@ -1,8 +1,8 @@
-"""``cosim export DIR``: the four FMUs and ``models.ssp`` for other tools, with what they need at run time.
+"""``cosim export DIR``: the five FMUs and ``models.ssp`` for other tools, with what they need at run time.
 
 ``DIR`` receives ``BwbAircraft.fmu``, ``IfntsmController.fmu``, ``NonlinearEso.fmu``, ``AttitudeCommand.fmu``,
-``models.ssp`` (packed from ``ssp/`` and those FMUs), ``requirements.txt`` (the Python packages the FMUs' code
-imports at run time, found by reading that code) and ``README.txt`` (the host recipe of
+``SensorSuite.fmu``, ``models.ssp`` (packed from ``ssp/`` and those FMUs), ``requirements.txt`` (the Python
+packages the FMUs' code imports at run time, found by reading that code) and ``README.txt`` (the host recipe of
 ``docs/other-tools.md`` in short).
 
 The FMUs come from ``--fmus FOLDER`` when given; otherwise from ``build/fmus``, rebuilt first (with
@@ -12,22 +12,29 @@ The FMUs come from ``--fmus FOLDER`` when given; otherwise from ``build/fmus``, 
 
 from __future__ import annotations
 
-import ast
 import importlib.metadata
 import platform
 import shutil
-import sys
 import zipfile
 from collections.abc import Callable, Iterable, Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 from fmus.build import FMUS, HERE, REPO, SSP_SOURCE, BuildError, FmuSpec, build_fmus, bundled_sources, pack_ssp
+from fmus.selfload import (  # module_name and imported_names: re-exported for the bundle test
+    CONFIG_NAME,
+    ORIGINAL_DIR,
+    imported_names,  # noqa: F401
+    imports_from_entries,
+    module_name,  # noqa: F401
+    third_party,
+)
 from orchestrator import CosimError
 
 DEFAULT_BUILD = REPO / "build" / "fmus"
 PROJECT = "ifntsm-cosim"  # the distribution whose declared dependency ranges requirements.txt reuses
 DOC = "docs/other-tools.md"
+CONFIG = f"{ORIGINAL_DIR}/{CONFIG_NAME}"  # what a self-loading FMU says about the Python it needs
 
 
 class ExportError(CosimError):
@@ -44,6 +51,7 @@ class Export:
     requirements: Path
     readme: Path
     rebuilt: bool
+    runtimes: dict = field(default_factory=dict)  # name -> fmus.runtime.RuntimeReport (--self-contained)
 
 
 # --------------------------------------------------------------------------------------------- freshness
@@ -51,7 +59,8 @@ class Export:
 
 def fmu_sources(spec: FmuSpec) -> list[Path]:
     """Every file whose content goes into (or shapes) the FMU of ``spec``: what it bundles and the builder."""
-    return sorted(set(bundled_sources(spec).values())) + [HERE / "build.py", HERE / "elfpatch.py"]
+    builder = [HERE / "build.py", HERE / "elfpatch.py", HERE / "selfload.py", *sorted((HERE / "shim").iterdir())]
+    return sorted(set(bundled_sources(spec).values())) + [p for p in builder if p.is_file()]
 
 
 def stale_fmus(build_dir: Path, names: Iterable[str] = tuple(FMUS)) -> list[str]:
@@ -94,60 +103,17 @@ def locate_fmus(
 # ------------------------------------------------------------------------------------ runtime imports
 
 
-def module_name(entry: str) -> str:
-    """``resources/pkg/mod.py`` -> ``pkg.mod``; ``resources/pkg/__init__.py`` -> ``pkg``."""
-    parts = entry[len("resources/") : -len(".py")].split("/")
-    return ".".join(parts[:-1] if parts[-1] == "__init__" else parts)
-
-
-def imported_names(tree: ast.AST, module: str, is_package: bool) -> set[str]:
-    """Absolute names of every module an AST imports (anywhere, also inside functions)."""
-    package = module if is_package else module.rpartition(".")[0]
-    names: set[str] = set()
-    for node in ast.walk(tree):
-        if isinstance(node, ast.Import):
-            names.update(a.name for a in node.names)
-        elif isinstance(node, ast.ImportFrom) and node.module != "__future__":
-            base = node.module or ""
-            if node.level:
-                anchor = package.split(".")[: len(package.split(".")) - (node.level - 1)]
-                base = ".".join([*anchor, base] if base else anchor)
-            names.add(base)
-            names.update(f"{base}.{a.name}" for a in node.names)  # "from pkg import submodule"
-    return names
-
-
 def runtime_imports(fmu: Path) -> set[str]:
     """Top-level names of the modules from outside the FMU that its Python code imports at run time.
 
     Follows the imports from the slave module (``resources/slavemodule.txt``) through the modules bundled in
-    ``resources/``; an import inside a function counts (it may run).
+    ``resources/``; an import inside a function counts (it may run). :func:`fmus.selfload.imports_from_entries`
+    on the FMU file.
     """
     with zipfile.ZipFile(fmu) as zf:
-        entries = [n for n in zf.namelist() if n.startswith("resources/") and n.endswith(".py")]
-        sources = {module_name(n): (zf.read(n), n.endswith("__init__.py")) for n in entries}
-        entry = zf.read("resources/slavemodule.txt").decode().strip()
-    bundled_tops = {m.split(".")[0] for m in sources}
-    external: set[str] = set()
-    seen: set[str] = set()
-    todo = [entry]
-    while todo:
-        module = todo.pop()
-        if module in seen or module not in sources:
-            continue
-        seen.add(module)
-        text, is_package = sources[module]
-        for name in imported_names(ast.parse(text), module, is_package):
-            parts = name.split(".")
-            if parts[0] not in bundled_tops:
-                external.add(parts[0])
-            todo.extend(".".join(parts[: i + 1]) for i in range(len(parts)))
-    return external
-
-
-def third_party(modules: Iterable[str]) -> set[str]:
-    """The modules that are neither in the standard library nor built into the interpreter."""
-    return {m for m in modules if m not in sys.stdlib_module_names and m not in sys.builtin_module_names}
+        names = [n for n in zf.namelist() if n.startswith("resources/") and n.endswith(".py")]
+        entries = {n: zf.read(n) for n in [*names, "resources/slavemodule.txt"]}
+    return imports_from_entries(entries)
 
 
 # ----------------------------------------------------------------------------------------- the files
@@ -188,22 +154,45 @@ def requirement_line(module: str) -> str:
     return f"{dist}{spec}  # tested with {dist} {installed}"
 
 
+def needed_python(fmu: Path) -> str | None:
+    """The ``major.minor`` a self-loading FMU asks for (``python=`` of its selfload.cfg); None if not self-loading."""
+    with zipfile.ZipFile(fmu) as zf:
+        if CONFIG not in zf.namelist():
+            return None
+        lines = zf.read(CONFIG).decode().splitlines()
+    return next((line.partition("=")[2] for line in lines if line.startswith("python=")), None)
+
+
+def python_lines(fmus: Mapping[str, Path], built_here: bool) -> list[str]:
+    """The comment lines saying which Python the FMUs need: what their shim accepts (any patch release of one
+    major.minor, measured: docs/other-tools.md), not the exact version that happened to build them."""
+    py = platform.python_version()
+    source = "built" if built_here else "exported"
+    versions = {needed_python(path) for path in fmus.values()}
+    if None in versions or len(versions) != 1:
+        return [
+            f"# Some FMUs are not self-loading ({source} by CPython {py}): host them with the Python they were "
+            "built with, loaded as docs/other-tools.md describes."
+        ]
+    (version,) = versions
+    return [
+        f"# Python: any CPython {version} (every {version}.x patch release) with its shared library "
+        f"libpython{version}.so.1.0; the FMUs find it",
+        f"# themselves (no environment variable needed), and refuse other versions. {source.capitalize()} by "
+        f"CPython {py} ({platform.system()} {platform.machine()}).",
+    ]
+
+
 def requirements_text(fmus: Mapping[str, Path], built_here: bool) -> str:
     """requirements.txt: the third-party packages the FMUs' code imports, which FMU needs which, and Python."""
     needed: dict[str, list[str]] = {}
     for path in fmus.values():
         for module in sorted(third_party(runtime_imports(path))):
             needed.setdefault(module, []).append(path.stem)
-    py = platform.python_version()
     lines = [
         "# Python packages the FMUs import at run time, for the Python that hosts them (pip install -r).",
         "# pythonfmu needs no install: each FMU bundles its runtime in resources/pythonfmu.",
-        (
-            f"# FMUs built with CPython {py} ({platform.system()} {platform.machine()}); a host must embed this "
-            "Python version, with the packages below installed for it."
-            if built_here
-            else f"# FMUs built elsewhere (exported by CPython {py}): host them with the Python they were built with."
-        ),
+        *python_lines(fmus, built_here),
         "# Host recipe: README.txt and docs/other-tools.md.",
     ]
     for module, users in sorted(needed.items()):
@@ -221,12 +210,14 @@ FMI 2.0 co-simulation FMUs of the IFNTSM-ESO aircraft attitude control loop, and
   IfntsmController.fmu  NTSM/FNTSM/IFNTSM sliding-mode attitude controller
   NonlinearEso.fmu      Han's nonlinear extended state observer (disturbance estimate D_hat)
   AttitudeCommand.fmu   the paper's roll/pitch reference pulses
+  SensorSuite.fmu       attitude and rate sensors (lag, delay, bias, noise, quantization; identity by default)
   models.ssp            SSP 1.0 system: the closed loop, parameter sets (resources/*.ssv), 1 ms step,
                         default scenario IFNTSM-ESO with +30 % uncertainty from 5 s
   requirements.txt      Python packages the FMUs import at run time
 
-The FMUs are made with pythonfmu: their binary runs the model's Python code in a CPython interpreter embedded
-in the host process.
+The FMUs are made with pythonfmu: they run the model's Python code in a CPython interpreter embedded in the
+host process. They are self-loading: binaries/linux64/<name>.so finds a CPython of the version named in
+requirements.txt (any patch release) and starts it itself.
 
 Python hosts (fmpy, libcosimpy, the project's `cosim`): `pip install -r requirements.txt` in the host's
 environment, then for example
@@ -235,13 +226,15 @@ environment, then for example
     libcosim: CosimExecution.from_ssp_file('models.ssp', step_size=1_000_000)  (times in ns)
 
 Any other host (C/C++ importer, SIL rig, Simulink, ...), Linux x86-64:
-  1. load the shared libpython of the Python version named in requirements.txt globally before the FMU binary
-     (LD_PRELOAD=/path/to/libpython3.X.so, or dlopen(..., RTLD_NOW | RTLD_GLOBAL));
-  2. put a site-packages holding requirements.txt on PYTHONPATH; do NOT set PYTHONHOME to a virtual
-     environment (the host then exits in Py_Initialize);
-  3. pass the resource location as file:///abs/path/to/extracted/resources (three slashes);
-  4. give a logger callback and loggingOn = fmi2True, or FMU error messages are lost;
-  5. after fmi2Fatal, call nothing more on that instance (not even fmi2FreeInstance).
+  1. install that CPython with its shared library (Debian/Ubuntu: apt install libpython3.11), and the
+     packages of requirements.txt for it unless the machine that built the FMUs is this one; nothing else:
+     no LD_PRELOAD, PYTHONPATH or PYTHONHOME (the FMUs load with dlopen(RTLD_NOW | RTLD_LOCAL) under env -i);
+     COSIM_LIBPYTHON=/path/to/libpython3.11.so.1.0 (and COSIM_PYTHONHOME=<its prefix>) choose another one;
+  2. pass the resource location as file:///abs/path/to/extracted/resources (three slashes);
+  3. give a logger callback and loggingOn = fmi2True, or FMU error messages are lost (also the one that
+     says which Python was searched for, when none is found);
+  4. after fmi2Fatal, call nothing more on that instance (not even fmi2FreeInstance).
+The win64 binaries are pythonfmu's, unchanged: on Windows none of this applies and nothing is tested.
 
 The full recipe, tested with a plain C host, and the comparison with libcosim: {doc} in the source
 repository.
@@ -249,9 +242,17 @@ repository.
 
 
 def export_fmus(
-    dest: Path, fmu_dir: Path | None = None, *, rebuild: bool = False, say: Callable[[str], None] = print
+    dest: Path,
+    fmu_dir: Path | None = None,
+    *,
+    rebuild: bool = False,
+    say: Callable[[str], None] = print,
+    self_contained: bool = False,
 ) -> Export:
-    """Write the FMUs, models.ssp, requirements.txt and README.txt into ``dest`` (created if needed)."""
+    """Write the FMUs, models.ssp, requirements.txt and README.txt into ``dest`` (created if needed).
+
+    ``self_contained``: each FMU carries its own Python runtime (:func:`fmus.runtime.self_contained_fmu`).
+    """
     dest = Path(dest)
     if dest.exists() and not dest.is_dir():
         raise ExportError(f"{dest}: exists and is not a directory; give a folder to export into")
@@ -264,9 +265,34 @@ def export_fmus(
         copied[name] = dest / path.name
         if not (copied[name].exists() and copied[name].samefile(path)):  # exporting into the build folder
             shutil.copyfile(path, copied[name])
+        elif self_contained:
+            raise ExportError(f"{dest}: holds the FMUs to export; give another folder for --self-contained")
+    runtimes = _carry_runtimes(copied, say) if self_contained else {}
     ssp = pack_ssp(copied, dest / "models.ssp")
     requirements = dest / "requirements.txt"
     requirements.write_text(requirements_text(copied, built_here=fmu_dir is None))
     readme = dest / "README.txt"
-    readme.write_text(README.format(doc=DOC))
-    return Export(dest, copied, ssp, requirements, readme, rebuilt)
+    readme.write_text(README.format(doc=DOC) + (SELF_CONTAINED_README if self_contained else ""))
+    return Export(dest, copied, ssp, requirements, readme, rebuilt, runtimes)
+
+
+SELF_CONTAINED_README = """
+These FMUs are self-contained: each carries its own CPython runtime (binaries/linux64/python: libpython, the part
+of the standard library the model imports, numpy where the model imports it), so a Linux x86-64 host needs no
+Python at all, only glibc and libstdc++ (docs/self-contained-fmus.md). In a Python host they use the host's own
+interpreter and packages, as the default FMUs do.
+"""
+
+
+def _carry_runtimes(fmus: Mapping[str, Path], say: Callable[[str], None]) -> dict:
+    """Give every exported FMU its own runtime, in place; name -> :class:`fmus.runtime.RuntimeReport`."""
+    from fmus.runtime import RuntimeBundleError, self_contained_fmu
+
+    reports = {}
+    for name, path in fmus.items():
+        try:
+            reports[name] = self_contained_fmu(path, path)
+        except RuntimeBundleError as exc:
+            raise ExportError(f"{path.name}: cannot make it self-contained: {exc}") from None
+        say(f"{path.name}: self-contained, {path.stat().st_size / 1e6:.1f} MB")
+    return reports

@@ -4,12 +4,14 @@ Python API::
 
     from orchestrator import load_ssp, Simulation, simulate_ssp
 
-    results = simulate_ssp("models.ssp", stop_time=10.0, params={"controller.k": 2.0})
+    results = simulate_ssp("models.ssp", stop_time=10.0, params={"controller.sigma": 0.4})
     results["time"], results["plant.theta"]
 
     with load_ssp("models.ssp") as system, Simulation(system) as sim:   # load once, run many times
-        for k in (1.0, 2.0, 4.0):
-            res = sim.run(params={"controller.k": k})
+        for sigma in (0.2, 0.4, 0.8):
+            res = sim.run(params={"controller.sigma": sigma})
+
+(``tests/docs/test_doc_python.py`` runs this example, shortened.)
 
 Layers: :mod:`~orchestrator.archive` and :mod:`~orchestrator.xmlsafe` (safe unpacking and parsing),
 :mod:`~orchestrator.ssp` (SSD/SSV/SSM reader), :mod:`~orchestrator.fmi` (FMUs and instances),
@@ -29,12 +31,15 @@ from pathlib import Path
 from .archive import ArchiveLimits
 from .errors import (
     CosimError,
+    IncompleteResultsError,
     InterruptedRun,
+    ResultsWriteError,
     SimulationError,
     SspError,
     StepTimeoutError,
     UsageError,
     ValidationError,
+    did_you_mean,
 )
 from .loader import load_ssp, parameter_layers
 from .master import RunInfo, RunOptions, Simulation
@@ -49,9 +54,11 @@ __all__ = [
     "ArchiveLimits",
     "CosimError",
     "Grid",
+    "IncompleteResultsError",
     "InterruptedRun",
     "RunInfo",
     "RunOptions",
+    "ResultsWriteError",
     "SimulationError",
     "Simulation",
     "SspError",
@@ -59,6 +66,7 @@ __all__ = [
     "System",
     "UsageError",
     "ValidationError",
+    "did_you_mean",
     "load_ssp",
     "make_grid",
     "parameter_layers",

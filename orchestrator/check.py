@@ -93,15 +93,27 @@ def unconnected_inputs(components: Sequence[ComponentModel], links: Sequence[Lin
     return warnings, notes
 
 
-def validate_fmu_files(components: Sequence[ComponentModel]) -> list[str]:
-    """fmpy's full ``validate`` of every distinct FMU file (variable names, model structure, start values)."""
+# fmpy findings that every stock pythonfmu FMU (and many exporters) produce and that `cosim run` accepts: the
+# master never reads <InitialUnknowns>, so `cosim check` reports them as warnings, not errors
+WARNING_FINDINGS = ("ModelStructure/InitialUnknowns",)
+
+
+def validate_fmu_files(components: Sequence[ComponentModel], validation: str = "strict") -> tuple[list[str], list[str]]:
+    """fmpy's full ``validate`` of every distinct FMU file (variable names, model structure, start values).
+
+    Returns ``(problems, warnings)``: findings that ``cosim run`` accepts (:data:`WARNING_FINDINGS`; every
+    finding with ``validation="warn"``) are warnings, so that ``cosim check`` never fails on what runs.
+    """
     from fmpy.validation import validate_fmu
 
-    problems, seen = [], set()
+    problems, warnings, seen = [], [], set()
     for comp in components:
         path = comp.fmu.path
         if path in seen:
             continue
         seen.add(path)
-        problems.extend(f"component '{comp.name}' ({comp.fmu.label}): {p}" for p in validate_fmu(str(path)))
-    return problems
+        for p in validate_fmu(str(path)):
+            text = f"component '{comp.name}' ({comp.fmu.label}): {p}"
+            lenient = validation == "warn" or p.startswith(WARNING_FINDINGS)
+            (warnings if lenient else problems).append(text)
+    return problems, warnings

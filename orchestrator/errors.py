@@ -6,8 +6,9 @@ The CLI catches :class:`CosimError`, prints ``error: <message>`` (one line, or o
 
 from __future__ import annotations
 
+import difflib
 import signal
-from collections.abc import Sequence
+from collections.abc import Iterable, Sequence
 
 
 class CosimError(Exception):
@@ -108,6 +109,37 @@ class StepTimeoutError(SimulationError):
         self.args = (f"{component}: {call} did not return within the step time limit of {limit:g} s{when}",)
 
 
+class ResultsWriteError(CosimError):
+    """The results file could not be written (a full disk, ``ulimit -f``, ``/dev/full``); the run stops.
+
+    The file is cut back to its last complete row. Attributes: ``path``, ``reason`` (the system's words),
+    ``last_time`` (time of that row [s], None when only the header is on disk) and ``lost_rows`` (rows
+    computed after it, not on disk).
+    """
+
+    def __init__(self, path, reason: str, last_time: float | None, lost_rows: int):
+        self.path, self.reason, self.last_time, self.lost_rows = path, reason, last_time, lost_rows
+        end = f"t={last_time:.10g} s" if last_time is not None else "none (the file holds its header only)"
+        super().__init__(
+            f"{path}: cannot write results ({reason}); the file ends at its last complete row, {end}; "
+            f"{lost_rows} later rows were not written"
+        )
+
+
+class IncompleteResultsError(CosimError):
+    """A results file is not a complete run's: it failed, was interrupted, crashed or is still being written.
+
+    ``read_results(path, partial=True)`` reads its rows. Attributes: ``status`` (``failed``, ``interrupted``,
+    ``crashed``, ``running``, ``torn``) and ``last_time`` [s] (None when unknown).
+    """
+
+    def __init__(self, message: str, *, status: str, last_time: float | None = None, reason: str = ""):
+        super().__init__(message)
+        self.status = status
+        self.last_time = last_time
+        self.reason = reason or message  # what is incomplete, without the advice on how to read it
+
+
 class InterruptedRun(KeyboardInterrupt):
     """The run was stopped by SIGINT or SIGTERM; results up to :attr:`time` are flushed.
 
@@ -126,3 +158,19 @@ class InterruptedRun(KeyboardInterrupt):
     def exit_code(self) -> int:
         """Shell convention: 128 + signal number (130 for SIGINT, 143 for SIGTERM)."""
         return 128 + int(self.signum)
+
+
+def did_you_mean(name: str, candidates: Iterable[str], *, n: int = 3) -> str:
+    """``" (did you mean 'a' or 'b'?)"`` for the candidates closest to ``name``, or ``""`` when none is close.
+
+    The one helper every name lookup uses (``--param``, ``--variables``, ``--scenario``, ``--require``, ...):
+    :func:`difflib.get_close_matches` with its default cutoff 0.6, case-insensitively; the suggestions keep the
+    candidates' own spelling.
+    """
+    pool = {c.lower(): c for c in candidates}
+    close = difflib.get_close_matches(name.lower(), list(pool), n=n)
+    if not close:
+        return ""
+    quoted = [f"'{pool[c]}'" for c in close]
+    listed = quoted[0] if len(quoted) == 1 else ", ".join(quoted[:-1]) + " or " + quoted[-1]
+    return f" (did you mean {listed}?)"

@@ -12,12 +12,14 @@ from __future__ import annotations
 import ctypes
 import itertools
 import logging
+import math
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import fmpy
 from fmpy.fmi2 import (
     FMU2Slave,
+    fmi2Boolean,
     fmi2CallbackAllocateMemoryTYPE,
     fmi2CallbackFreeMemoryTYPE,
     fmi2CallbackFunctions,
@@ -53,6 +55,29 @@ FMI_SET = {
 
 
 _PYTHONFMU_GENERIC = "Fatal py exception encountered"
+VALIDATION_MODES = ("strict", "warn")
+INTERFACES = ("CoSimulation", "ModelExchange")
+_FMI2_LAST_SUCCESSFUL_TIME, _FMI2_TERMINATED = 2, 3  # fmi2StatusKind values (fmi2FunctionTypes.h)
+
+
+class EndedByFmu(Exception):
+    """An FMU ended the simulation: fmi2DoStep returned fmi2Discard and fmi2GetBooleanStatus(fmi2Terminated)
+    said true (the FMI 2.0 Co-Simulation way for an FMU to stop). Not an error: the run ends cleanly.
+
+    Attributes
+    ----------
+    component : str
+        The instance that ended the run.
+    time : float
+        Its fmi2LastSuccessfulTime [s] (the start of the step when it gives none).
+    message : str
+        The FMU's last log message.
+    """
+
+    def __init__(self, component: str, time: float, message: str = ""):
+        self.component, self.time, self.message = component, time, message
+        why = f" ({message})" if message else ""
+        super().__init__(f"{component} ended the simulation at t={time:.10g} s{why}")
 
 
 @dataclass(frozen=True)
@@ -119,19 +144,50 @@ def _variable(v) -> Variable:
 
 
 class FmuModel:
-    """An FMI 2.0 co-simulation FMU file: its interface, and its extracted folder once :meth:`extract` ran."""
+    """An FMI 2.0 FMU file: its interface, and its extracted folder once :meth:`extract` ran.
 
-    def __init__(self, path: Path, label: str, limits: archive.ArchiveLimits = archive.DEFAULT_LIMITS):
+    Parameters
+    ----------
+    path : Path
+        The ``.fmu`` file.
+    label : str
+        Its name in messages.
+    limits : ArchiveLimits
+        Zip-bomb limits.
+    validation : str
+        ``"strict"`` (default): a modelDescription that fmpy's validation rejects is an error; ``"warn"``: its
+        problems are kept in :attr:`warnings` (and logged) and the FMU is read as fmpy's ``validate=False`` does.
+    interface : str, optional
+        ``"CoSimulation"`` or ``"ModelExchange"``; default: Co-Simulation when the FMU has it, else Model
+        Exchange (run with a solver between communication points, :mod:`orchestrator.modelexchange`).
+    """
+
+    def __init__(
+        self,
+        path: Path,
+        label: str,
+        limits: archive.ArchiveLimits = archive.DEFAULT_LIMITS,
+        *,
+        validation: str = "strict",
+        interface: str | None = None,
+    ):
         self.path = Path(path)
         self.label = label
         self.limits = limits
         self.unzipdir: Path | None = None
-        md = _read_model_description(self.path, label, limits)
+        self.warnings: list[str] = []
+        md = _read_model_description(self.path, label, limits, validation, self.warnings)
         self.md = md
         self.guid = md.guid
         self.model_name = md.modelName
-        self.model_identifier = md.coSimulation.modelIdentifier
-        self.can_handle_variable_step = bool(md.coSimulation.canHandleVariableCommunicationStepSize)
+        self.interface = _choose_interface(md, label, interface)
+        part = md.coSimulation if self.interface == "CoSimulation" else md.modelExchange
+        self.model_identifier = part.modelIdentifier
+        _check_model_identifier(self.model_identifier, label)
+        # a Model Exchange FMU is integrated by the master between any two communication points
+        self.can_handle_variable_step = self.interface == "ModelExchange" or bool(
+            md.coSimulation.canHandleVariableCommunicationStepSize
+        )
         self.variables: dict[str, Variable] = {v.name: _variable(v) for v in md.modelVariables}
         self.units: dict[str, Unit] = {
             u.name: Unit.from_attributes(u.name, _base_unit_attrib(u.baseUnit)) for u in md.unitDefinitions
@@ -141,11 +197,12 @@ class FmuModel:
         for unknown in md.outputs:
             deps = unknown.dependencies
             self.dependencies[unknown.variable.name] = None if deps is None else tuple(d.name for d in deps)
+        _check_aliases(self.variables, self.dependencies, label)
         self._check_binary()
 
     def _check_binary(self) -> None:
         want = f"binaries/{fmpy.platform}/{self.model_identifier}{fmpy.sharedLibraryExtension}"
-        with archive.open_archive(self.path, self.label) as zf:
+        with archive.open_archive(self.path, self.label, self.limits) as zf:
             names = zf.namelist()
         if want not in names:
             have = sorted({n.split("/")[1] for n in names if n.startswith("binaries/") and n.count("/") >= 2})
@@ -158,12 +215,60 @@ class FmuModel:
         """Unpack the FMU (once) into ``workspace``; return the folder."""
         if self.unzipdir is None or not self.unzipdir.exists():
             d = workspace.new_dir(self.path.stem)
-            archive.extract_archive(self.path, d, self.label, self.limits)
+            archive.extract_archive(self.path, d, self.label, self.limits, workspace.budget)
             self.unzipdir = d
         return self.unzipdir
 
     def output_names(self) -> list[str]:
         return [v.name for v in self.variables.values() if v.causality == "output"]
+
+
+def _check_model_identifier(identifier: str, label: str) -> None:
+    """Refuse a modelIdentifier that is not a plain file name, before any library is looked for or loaded.
+
+    The binary loaded is ``binaries/<platform>/<modelIdentifier>.so``: a path in it (``/abs/evil``, ``../x``)
+    would load a library outside the FMU, whose constructor runs on loading. FMI 2.0 asks for a C identifier.
+    """
+    if (
+        not identifier
+        or identifier in (".", "..")
+        or any(c in identifier for c in "/\\:\x00")
+        or identifier != identifier.strip()
+    ):
+        raise SspError(
+            f"{label}: modelIdentifier {identifier!r} is not a plain file name (FMI 2.0 asks for a C identifier); "
+            "refused before loading anything"
+        )
+
+
+def _check_aliases(variables: dict[str, Variable], dependencies: dict, label: str) -> None:
+    """Refuse an output that shares its value reference (and FMI call type) with an input it does not depend on.
+
+    FMI 2.0 makes such variables aliases: setting the input sets the output, so the output equals the input. That
+    is only consistent when the FMU declares the output to depend directly on the input (``dependencies`` listing
+    it, or absent: every input); an output declared independent of its alias input is a broken FMU.
+    """
+    inputs: dict[tuple[str, int], Variable] = {}
+    for v in variables.values():
+        if v.causality == "input":
+            inputs[(FMI_GET.get(v.type, v.type), v.vr)] = v
+    for v in variables.values():
+        twin = inputs.get((FMI_GET.get(v.type, v.type), v.vr)) if v.causality == "output" else None
+        if twin is None:
+            continue
+        deps = dependencies.get(v.name)
+        if deps is not None and twin.name not in deps:
+            raise SspError(
+                f"{label}: output '{v.name}' shares value reference {v.vr} with input '{twin.name}' ({v.type}), "
+                "so it would always equal that input, but the FMU declares no dependency of the one on the other; "
+                "refused (a broken modelDescription)"
+            )
+
+
+def _inside(folder: Path, target: Path) -> bool:
+    """Does ``target`` resolve (symbolic links followed) to a path inside ``folder``?"""
+    folder, target = folder.resolve(), target.resolve()
+    return folder in target.parents
 
 
 def _base_unit_attrib(bu) -> dict:
@@ -172,24 +277,48 @@ def _base_unit_attrib(bu) -> dict:
     return {k: getattr(bu, k) for k in ("kg", "m", "s", "A", "K", "mol", "cd", "rad", "factor", "offset")}
 
 
-def _read_model_description(path: Path, label: str, limits):
+def _choose_interface(md, label: str, wanted: str | None) -> str:
+    """The FMI interface to run: the one asked for (it must exist), else Co-Simulation, else Model Exchange."""
+    have = [name for name, part in zip(INTERFACES, (md.coSimulation, md.modelExchange), strict=True) if part]
+    if wanted in (None, "any"):
+        return have[0]
+    if wanted not in have:
+        raise SspError(f"{label}: implementation '{wanted}' asked for, but the FMU has only {' and '.join(have)}")
+    return wanted
+
+
+def _read_model_description(path: Path, label: str, limits, validation: str = "strict", warnings=None):
     from fmpy.model_description import ValidationError as FmpyValidationError
 
+    if validation not in VALIDATION_MODES:
+        raise SspError(f"validation '{validation}' must be one of {', '.join(VALIDATION_MODES)}")
     data = archive.read_member(path, "modelDescription.xml", label, limits)
     if data is None:
         raise SspError(f"{label}: not an FMU (no modelDescription.xml in the archive)")
     root = xmlsafe.parse_xml(data, f"{label}:modelDescription.xml")
     version = root.get("fmiVersion", "?")
     if version != "2.0":
-        raise SspError(f"{label}: FMI {version} FMU; only FMI 2.0 co-simulation FMUs are supported")
-    if root.find("CoSimulation") is None:
-        raise SspError(f"{label}: Model Exchange only; only FMI 2.0 co-simulation FMUs are supported")
+        raise SspError(f"{label}: FMI {version} FMU; only FMI 2.0 FMUs (Co-Simulation or Model Exchange) are supported")
+    if root.find("CoSimulation") is None and root.find("ModelExchange") is None:
+        raise SspError(f"{label}: the modelDescription declares neither CoSimulation nor ModelExchange")
     try:
         return fmpy.read_model_description(str(path), validate=True)
     except FmpyValidationError as exc:
-        raise SspError(f"{label}: invalid modelDescription.xml: " + "; ".join(exc.problems)) from None
+        problems = list(exc.problems)
     except Exception as exc:  # fmpy raises bare Exception for many malformed files
-        raise SspError(f"{label}: invalid modelDescription.xml: {exc}") from None
+        problems = [str(exc)]
+    if validation == "strict":
+        raise SspError(
+            f"{label}: invalid modelDescription.xml: " + "; ".join(problems) + " (--validation warn runs it anyway)"
+        )
+    for p in problems:
+        LOG.warning("%s: modelDescription.xml: %s", label, p)
+        if warnings is not None:
+            warnings.append(f"{label}: modelDescription.xml: {p}")
+    try:
+        return fmpy.read_model_description(str(path), validate=False)
+    except Exception as exc:  # fmpy raises bare Exception for many malformed files
+        raise SspError(f"{label}: unreadable modelDescription.xml: {exc}") from None
 
 
 # ------------------------------------------------------------------------------------------ instances
@@ -236,23 +365,33 @@ class FmuInstance:
         self.name = name
         self.last_message = ""
         self._last_status = 0
+        self.logged_error = False  # the FMU logged an fmi2Error/fmi2Fatal message since instantiation
         self.failed = False
         self.fatal = False
         self.instantiated = False
         self.terminated = False
-        try:
-            self.fmu = FMU2Slave(
-                guid=model.guid,
-                unzipDirectory=str(model.unzipdir),
-                modelIdentifier=model.model_identifier,
-                instanceName=name,
+        binary = model.unzipdir / "binaries" / fmpy.platform / (model.model_identifier + fmpy.sharedLibraryExtension)
+        if not (_inside(model.unzipdir, binary) and binary.is_file()):
+            raise SspError(
+                f"{name}: the FMU binary of {model.label} does not resolve to a file inside the FMU; refused"
             )
+        try:
+            self.fmu = self._load(model, name)
         except Exception as exc:
             raise SspError(f"{name}: cannot load the FMU binary of {model.label}: {exc}") from None
         self.raw = self.fmu._functions  # name -> ctypes function, argtypes/restype set by fmpy
         self._env = next(_ENV_IDS)
         _LIVE[self._env] = self
         self._callbacks = self._make_callbacks()
+
+    def _load(self, model: FmuModel, name: str):
+        """The fmpy object of the FMU's binary (a hook: :mod:`orchestrator.modelexchange` loads an FMU2Model)."""
+        return FMU2Slave(
+            guid=model.guid,
+            unzipDirectory=str(model.unzipdir),
+            modelIdentifier=model.model_identifier,
+            instanceName=name,
+        )
 
     # -- logging
 
@@ -281,6 +420,8 @@ class FmuInstance:
         if (status >= 1 or not self.last_message) and not generic:
             self.last_message = text
             self._last_status = status
+        if status >= 3:
+            self.logged_error = True
         if 0 <= status < len(_LEVEL):
             LOG.log(_LEVEL[status], "[%s] %s", self.name, text)
 
@@ -294,8 +435,30 @@ class FmuInstance:
             label = STATUS[status] if 0 <= status < len(STATUS) else f"status {status}"
             raise SimulationError(self.name, call, time, self.last_message, status=label)
 
+    def step_discarded(self, time: float) -> None:
+        """After fmi2DoStep(time, ...) returned fmi2Discard: raise :class:`EndedByFmu` when the FMU asks to end
+        the simulation (fmi2Terminated) without having logged an error, else :class:`SimulationError` (a discard
+        is an error otherwise, and so is a termination that the FMU's own fmi2Error message explains)."""
+        ended = self.termination_time()
+        # pythonfmu answers fmi2Terminated = true for every discarded step; an FMU that logged an fmi2Error
+        # message for it has failed (a domain error, a refused input), whatever the flag says.
+        if ended is not None and not self.logged_error:
+            raise EndedByFmu(self.name, time if ended != ended else ended, self.last_message)
+        self.check("fmi2DoStep", 2, time)
+
+    def termination_time(self) -> float | None:
+        """fmi2LastSuccessfulTime when fmi2GetBooleanStatus(fmi2Terminated) is true (NaN if the FMU gives no
+        time), else None. Only meaningful right after a discarded fmi2DoStep."""
+        flag = fmi2Boolean(0)
+        status = self.raw["fmi2GetBooleanStatus"](self.fmu.component, _FMI2_TERMINATED, ctypes.byref(flag))
+        if status != 0 or not flag.value:
+            return None
+        reached = ctypes.c_double(math.nan)
+        status = self.raw["fmi2GetRealStatus"](self.fmu.component, _FMI2_LAST_SUCCESSFUL_TIME, ctypes.byref(reached))
+        return reached.value if status == 0 else math.nan
+
     def instantiate(self) -> None:
-        self.last_message, self._last_status = "", 0
+        self.last_message, self._last_status, self.logged_error = "", 0, False
         try:
             self.fmu.instantiate(loggingOn=True, callbacks=self._callbacks)
         except Exception:
@@ -307,7 +470,7 @@ class FmuInstance:
         self.failed = False
 
     def reset(self) -> None:
-        self.last_message, self._last_status = "", 0
+        self.last_message, self._last_status, self.logged_error = "", 0, False
         self.check("fmi2Reset", self.raw["fmi2Reset"](self.fmu.component), None)
         self.terminated = False
 

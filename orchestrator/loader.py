@@ -4,11 +4,13 @@ from __future__ import annotations
 
 import logging
 from collections.abc import Iterable, Mapping, Sequence
+from dataclasses import dataclass
 from pathlib import Path
 
 from . import archive, check, params, ssp
-from .errors import SspError, ValidationError
+from .errors import SspError, ValidationError, did_you_mean
 from .fmi import FmuModel
+from .fmi3 import open_fmu
 from .system import System, flatten, resolve_links
 
 LOG = logging.getLogger("orchestrator")
@@ -22,24 +24,27 @@ def _walk_components(sysdef: ssp.SystemDef, prefix: str = ""):
             yield prefix + el.name, el
 
 
-def _load_fmus(doc: ssp.SsdDocument, limits, problems: list[str]) -> dict[str, FmuModel]:
-    """FmuModel per flat component name (one per distinct file)."""
-    by_path: dict[Path, FmuModel | None] = {}
+def _load_fmus(doc: ssp.SsdDocument, limits, problems: list[str], validation: str = "strict") -> dict[str, FmuModel]:
+    """FmuModel per flat component name (one per distinct file and ``implementation``)."""
+    by_path: dict[tuple[Path, str], FmuModel | None] = {}
     out = {}
     for name, comp in _walk_components(doc.system):
         if comp.path is None:
             continue
-        if comp.path not in by_path:
-            by_path[comp.path] = None
+        key = (comp.path, comp.implementation)
+        if key not in by_path:
+            by_path[key] = None
             if not comp.path.is_file():
                 problems.append(f"component '{name}': FMU '{comp.source}' not found in the SSP")
                 continue
             try:
-                by_path[comp.path] = FmuModel(comp.path, comp.source, limits)
+                by_path[key] = open_fmu(  # FmuModel or Fmi3Model, by the FMU's fmiVersion
+                    comp.path, comp.source, limits, validation=validation, interface=comp.implementation
+                )
             except SspError as exc:
                 problems.append(f"component '{name}': {exc}")
-        if by_path[comp.path] is not None:
-            out[name] = by_path[comp.path]
+        if by_path[key] is not None:
+            out[name] = by_path[key]
     return out
 
 
@@ -58,7 +63,10 @@ def find_parameter_set(root: Path, name: str, *, inside_only: bool = False) -> P
             return cand
     available = sorted(str(q.relative_to(root)) for q in root.rglob("*.ssv"))
     where = "in the SSP" if inside_only else "on disk or in the SSP"
-    raise SspError(f"parameter set '{name}' not found {where} (the SSP has: {', '.join(available) or 'none'})")
+    hint = did_you_mean(Path(name).stem, [Path(a).stem for a in available])
+    raise SspError(
+        f"parameter set '{name}' not found {where}" + (hint or f" (the SSP has: {', '.join(available) or 'none'})")
+    )
 
 
 def parameter_layers(root: Path, parameter_sets: Iterable, param_values: Mapping | Sequence | None):
@@ -88,6 +96,8 @@ def load_ssp(
     params: Mapping | Sequence[str] | None = None,
     limits: archive.ArchiveLimits = archive.DEFAULT_LIMITS,
     validate_fmus: bool = False,
+    validation: str = "strict",
+    allow_outside_sources: bool = False,
 ) -> System:
     """Load and validate an SSP.
 
@@ -106,6 +116,12 @@ def load_ssp(
         Zip-bomb limits for the SSP and every FMU.
     validate_fmus : bool
         Also run fmpy's full FMU validation (``cosim check``).
+    validation : str
+        ``"strict"`` (default): an FMU whose modelDescription fmpy rejects is an error; ``"warn"``: its problems
+        are warnings and it is read as fmpy's ``validate=False`` does.
+    allow_outside_sources : bool
+        For an unpacked SSP folder (or an ``.ssd`` file): FMU sources may leave the folder (``../x.fmu``), each
+        with a warning. Zipped SSPs always refuse them.
 
     Raises
     ------
@@ -116,26 +132,47 @@ def load_ssp(
     """
     workspace = archive.Workspace()
     try:
-        return _load(Path(path), workspace, ssd, parameter_sets, params, limits, validate_fmus)
+        how = _How(validate_fmus, validation, allow_outside_sources)
+        return _load(Path(path), workspace, ssd, parameter_sets, params, limits, how)
     except BaseException:
         workspace.close()
         raise
 
 
-def _load(path, workspace, ssd_name, parameter_sets, param_values, limits, validate_fmus) -> System:
+@dataclass(frozen=True)
+class _How:
+    """How strictly to load (the keyword options of :func:`load_ssp`)."""
+
+    validate_fmus: bool = False
+    validation: str = "strict"
+    allow_outside: bool = False
+
+
+def _unique(items: Iterable[str]) -> list[str]:
+    return list(dict.fromkeys(items))
+
+
+def _load(path, workspace, ssd_name, parameter_sets, param_values, limits, how: _How) -> System:
     root, ssd_file, label = ssp.open_package(path, workspace, ssd_name, limits)
-    doc = ssp.read_ssd(root, ssd_file, label)
+    zipped = not (path.is_dir() or path.suffix.lower() == ".ssd")
+    if how.allow_outside and zipped:
+        raise SspError(f"{path}: --allow-outside-sources applies to unpacked SSP folders only, not to zip archives")
+    doc = ssp.read_ssd(root, ssd_file, label, allow_outside=how.allow_outside)
     problems: list[str] = []
-    fmus = _load_fmus(doc, limits, problems)
+    fmus = _load_fmus(doc, limits, problems, how.validation)
+    if not problems and not fmus:
+        problems.append("the system has no FMU component: nothing to simulate")
     all_fmus_loaded = not problems
     flat = flatten(doc, fmus)
     links, system_inputs = resolve_links(flat, doc.units)
     problems += flat.problems
     problems += check.check_connectors(flat.components)
     problems += check.check_links(flat.components, links)
-    if validate_fmus:
-        problems += check.validate_fmu_files(flat.components)
     warnings, notes = check.unconnected_inputs(flat.components, links)
+    if how.validate_fmus:
+        v_problems, v_warnings = check.validate_fmu_files(flat.components, how.validation)
+        problems += v_problems
+        warnings += v_warnings
     base_units = {name: u for f in fmus.values() for name, u in f.units.items()}
     base_units.update(doc.units)
     layers = params.binding_layers(flat.binding_owners)
@@ -155,11 +192,14 @@ def _load(path, workspace, ssd_name, parameter_sets, param_values, limits, valid
         problems += p_problems
         warnings += p_warnings
     if problems:
-        raise ValidationError(problems, label)
+        raise ValidationError(_unique(problems), label)
+    warnings, notes = _unique(doc.warnings + warnings), _unique(notes)
     for w in warnings:
         LOG.warning("%s", w)
     for n in notes:
         LOG.info("%s", n)
+    # modelDescription problems accepted by validation="warn" were logged when the FMU was read
+    logged = _unique(w for f in {id(m): m for m in fmus.values()}.values() for w in f.warnings)
     return System(
         name=doc.system.name,
         label=label,
@@ -170,7 +210,8 @@ def _load(path, workspace, ssd_name, parameter_sets, param_values, limits, valid
         system_inputs=system_inputs,
         layers=layers,
         parameters=assignments,
-        warnings=warnings + notes,
+        warnings=_unique(logged + warnings + notes),
         workspace=workspace,
         units=base_units,
+        notes=notes,
     )

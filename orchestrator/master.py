@@ -19,6 +19,7 @@ import ctypes
 import logging
 import math
 import os
+import sys
 import threading
 import time as _time
 from collections.abc import Callable, Mapping, Sequence
@@ -28,9 +29,12 @@ from pathlib import Path
 import numpy as np
 
 from . import order as _order
+from . import supervisor as _supervisor
 from .errors import CosimError, InterruptedRun, SimulationError, StepTimeoutError
-from .fmi import FmuInstance
+from .fmi import EndedByFmu, FmuInstance
+from .isolate import IsolatedInstance
 from .loader import parameter_layers
+from .modelexchange import ModelExchangeInstance, SolverOptions
 from .plan import Plan, Unit, build_plan, select_variables
 from .results import ResultWriter
 from .stepping import Grid, SignalGuard, make_grid
@@ -78,6 +82,13 @@ class RunOptions:
         Wall-time limit [s] of each FMU's step (``fmi2SetReal``, ``fmi2DoStep``, ``fmi2GetReal``) in the step
         loop; a hung FMU then stops the run with a :class:`~orchestrator.errors.StepTimeoutError`, or ends the
         process if it cannot be interrupted (see :class:`_StepWatchdog`). Default: no limit.
+    solver : SolverOptions, optional
+        How Model Exchange FMUs are integrated between communication points (default: CVode, relative
+        tolerance 1e-6; :mod:`orchestrator.modelexchange`).
+    isolate : bool
+        Run each FMU instance in a process of its own (:mod:`orchestrator.isolate`): an FMU that crashes
+        ends its process, not the master's (:class:`~orchestrator.isolate.ComponentCrashed`); the same
+        results bit for bit, one round trip per FMU and step. Isolation, not a sandbox. Default False.
     """
 
     start_time: float | None = None
@@ -95,6 +106,8 @@ class RunOptions:
     progress: Callable[[int, int], None] | None = None
     handle_signals: bool | None = None
     step_timeout: float | None = None
+    solver: SolverOptions | None = None
+    isolate: bool = False
 
 
 @dataclass
@@ -112,10 +125,20 @@ class RunInfo:
     order: list[str] = field(default_factory=list)
     init_passes: int = 0
     output: Path | None = None
+    ended_by: str | None = None  # the component that ended the run (fmi2Terminated), if one did
+    end_time: float | None = None  # the time it ended it at [s]
 
     @property
     def simulated_time(self) -> float:
-        return self.steps * self.step
+        if self.end_time is not None:
+            return self.end_time - self.start_time
+        return self.stop_time - self.start_time if self.steps == self.n_steps else self.steps * self.step
+
+    def ended_text(self) -> str | None:
+        """``"ended: component 'c' ended the simulation at t=0.35 s"`` when an FMU ended the run, else None."""
+        if self.ended_by is None:
+            return None
+        return f"ended: component '{self.ended_by}' ended the simulation at t={self.end_time:.10g} s (fmi2Terminated)"
 
     @property
     def real_time_factor(self) -> float:
@@ -229,7 +252,7 @@ class _StepWatchdog:
             f"error: {self.error}; it cannot be interrupted (native code or a blocking call): ending the process "
             f"without freeing the FMU instance{where}\n"
         )
-        for action in (self._writer.close, self._system.workspace.close):
+        for action in (lambda: self._writer.close(self.error), self._system.workspace.close):
             try:
                 action()
             except Exception as exc:  # the exit must happen whatever fails here
@@ -237,6 +260,8 @@ class _StepWatchdog:
         try:
             os.write(2, text.encode("utf-8", "replace"))  # not logging: a hung thread may hold its locks
         finally:
+            if (rec := _supervisor.record()) is not None:
+                rec.done(1)  # a deliberate, reported exit: the supervisor adds nothing
             os._exit(1)
 
 
@@ -301,20 +326,35 @@ class Simulation:
             except Exception as exc:
                 LOG.warning("[%s] fmi2FreeInstance failed: %s", inst.name, exc)
 
-    def _start_instances(self) -> dict[str, FmuInstance]:
+    def _start_instances(self, solver: SolverOptions | None = None, isolate: bool = False) -> dict[str, FmuInstance]:
+        solver = (solver or SolverOptions()).checked()
+        if self._instances is not None:
+            isolated = any(isinstance(i, IsolatedInstance) for i in self._instances.values())
+            if isolated != isolate:
+                self._free_instances()  # isolated or not, as this run asks
         if self._instances is not None:
             try:
                 for inst in self._instances.values():
                     inst.reset()
+                    if isinstance(inst, ModelExchangeInstance):
+                        inst.solver_options = solver
                 return self._instances
             except SimulationError as exc:
                 LOG.info("fmi2Reset failed (%s); creating the instances anew", exc)
                 self._free_instances()
         instances: dict[str, FmuInstance] = {}
         self._instances = instances  # so that a failure below still frees what was created
+        rec = _supervisor.record()
         for comp in self.system.components:
+            if rec is not None:
+                rec.phase_of(_supervisor.LOADING, comp.name)
             comp.fmu.extract(self.system.workspace)
-            instances[comp.name] = FmuInstance(comp.fmu, comp.name)
+            if isolate:
+                instances[comp.name] = IsolatedInstance(comp.fmu, comp.name, solver)
+            elif comp.fmu.interface == "ModelExchange":
+                instances[comp.name] = ModelExchangeInstance(comp.fmu, comp.name, solver)
+            else:  # FmuInstance, or the model's own class (orchestrator.fmi3.Fmi3Instance for FMI 3.0)
+                instances[comp.name] = getattr(comp.fmu, "instance_class", FmuInstance)(comp.fmu, comp.name)
             instances[comp.name].instantiate()
         return instances
 
@@ -353,6 +393,7 @@ class Simulation:
         start = opts.start_time if opts.start_time is not None else (exp.start if exp.start is not None else 0.0)
         stop = opts.stop_time if opts.stop_time is not None else exp.stop
         step = opts.step if opts.step is not None else exp.step
+        fixed = [c.name for c in self.system.components if not c.fmu.can_handle_variable_step]
         if stop is None:
             raise CosimError(f"{self.system.label}: no stop time; give --stop-time or a DefaultExperiment stopTime")
         if step is None:
@@ -360,7 +401,9 @@ class Simulation:
                 f"{self.system.label}: no step size; give --step, or an OSP FixedStepAlgorithm "
                 "baseStepSize or OMSimulator FixedStepMaster stepSize annotation"
             )
-        return make_grid(float(start), float(stop), float(step), opts.output_interval)
+        return make_grid(
+            float(start), float(stop), float(step), opts.output_interval, fixed_step=fixed[0] if fixed else None
+        )
 
     def run(
         self, options: RunOptions | None = None, *, params=None, parameter_sets: Sequence = (), **overrides
@@ -395,12 +438,15 @@ class Simulation:
             order=order,
             output=opts.output,
         )
+        rec = _supervisor.record()  # a supervised child: where the run is, for the parent (no cost otherwise)
+        if rec is not None:
+            rec.begin_run(order, grid.t0, grid.h, grid.n_steps, opts.output)
         watchdog = _StepWatchdog(limit, grid, self.system, writer, opts.output) if limit else None
         wall0 = _time.perf_counter()
         ok = False
         with SignalGuard(opts.handle_signals) as guard:
             try:
-                instances = self._start_instances()
+                instances = self._start_instances(opts.solver, opts.isolate)
                 plan = build_plan(self.system, instances, record, opts.check_finite)
                 units = [plan.units[n] for n in order]
                 self._initialize(units, plan, instances, grid, assignments, opts, guard)
@@ -413,7 +459,7 @@ class Simulation:
                     raise
                 raise err from None
             finally:
-                writer.close()
+                writer.close(None if ok else sys.exc_info()[1])  # the status file says how the run ended
                 self.info.rows, self.info.wall_time = writer.n, _time.perf_counter() - wall0
                 self._finish_instances(ok)
         return writer.array()
@@ -443,6 +489,8 @@ class Simulation:
     def _initialize(self, units: list[Unit], plan: Plan, instances, grid: Grid, assignments, opts, guard) -> None:
         """Start values and parameters, then outputs propagated to a fixed point before the first step."""
         t0 = grid.t0
+        if (rec := _supervisor.record()) is not None:
+            rec.phase(_supervisor.INITIALIZING)
         for inst in instances.values():
             inst.setup_experiment(t0, grid.stop)
         self._apply_parameters(instances, assignments, t0)
@@ -510,6 +558,8 @@ class Simulation:
         take_r, take_i = plan.rvals.take, plan.ivals.take  # bound methods: numpy.take's wrapper costs as much
         rec_r, rec_rc, rec_i, rec_ic = plan.rec_real, plan.rec_real_cols, plan.rec_int, plan.rec_int_cols
         out = row[1:]
+        if plan.rec_str:
+            return self._recorder_with_texts(plan, writer, row)
         if len(rec_i) == 0 and np.array_equal(rec_rc, np.arange(1, n_cols + 1)):
 
             def record(t: float) -> None:  # Real columns only, in rvals order or not: one take into the row
@@ -532,6 +582,25 @@ class Simulation:
 
         return record_mixed
 
+    @staticmethod
+    def _recorder_with_texts(plan: Plan, writer: ResultWriter, row: np.ndarray):
+        """``record(t)`` for a run that records String variables (their texts go beside the numeric row)."""
+        rec_r, rec_rc, rec_i, rec_ic, rec_s = (
+            plan.rec_real,
+            plan.rec_real_cols,
+            plan.rec_int,
+            plan.rec_int_cols,
+            plan.rec_str,
+        )
+
+        def record_texts(t: float) -> None:
+            row[0] = t
+            row.put(rec_rc, plan.rvals.take(rec_r))
+            row.put(rec_ic, plan.ivals.take(rec_i))
+            writer.append(row, [texts[j] for texts, j in rec_s])
+
+        return record_texts
+
     def _watched_loop(self, units, plan, grid, writer, algorithm, opts, guard, watchdog) -> None:
         """:meth:`_loop`, with the step time limit's watchdog armed around it when there is one."""
         if watchdog is None:
@@ -546,34 +615,61 @@ class Simulation:
             raise _StepTimeout
 
     def _loop(self, units: list[Unit], plan: Plan, grid: Grid, writer, algorithm: str, opts, guard, wd) -> None:
-        t0, h, n, every = grid.t0, grid.h, grid.n_steps, grid.every
+        """The steps of one run; an FMU that ends the simulation (:class:`EndedByFmu`) ends it cleanly."""
         record = self._recorder(plan, writer)
+        try:
+            self._steps(units, grid, record, algorithm, opts, guard, wd)
+        except EndedByFmu as end:
+            unit = plan.units[end.component]
+            unit.pull(end.time)  # FMI 2.0 allows fmi2Get* after a discarded step: its values at that time
+            k = self.info.steps
+            if end.time > grid.time(k) or (k % grid.every != 0 and k != 0):
+                record(end.time)  # the row at grid.time(k) was recorded already, unless the interval skipped it
+            self.info.ended_by, self.info.end_time = end.component, end.time
+            LOG.info("%s", end)
+
+    def _steps(self, units: list[Unit], grid: Grid, record, algorithm: str, opts, guard, wd) -> None:
+        t0, h, n, every = grid.t0, grid.h, grid.n_steps, grid.every
+        last_h = grid.step_size(n - 1)
         record(t0)
         progress = opts.progress
         p_every = max(1, n // 200)
         next_p = p_every
         jacobi = algorithm == "jacobi"
+        rec = _supervisor.record()
+        mark = rec.ints if rec is not None else None  # shared memory: the supervisor reads step and component
+        if rec is not None:
+            rec.phase(_supervisor.STEPPING)
+        K, UNIT = _supervisor.K, _supervisor.UNIT
         k = 0
         while k < n:
             t = t0 + k * h
-            t_next = t0 + (k + 1) * h
+            t_next = t0 + (k + 1) * h if k + 1 < n else grid.stop  # the last row is at stop exactly
+            if k + 1 == n:
+                h = last_h  # shorter when the step does not divide the interval
             if wd is not None:
                 if wd.error is not None:  # timed out, but the exception was swallowed (a ctypes callback)
                     raise _StepTimeout
                 wd.k = k  # progress marks for the step time limit (two stores; no lock)
+            if mark is not None:
+                mark[K] = k
             if jacobi:
                 for u in units:
                     u.push(t)
-                for u in units:
+                for i, u in enumerate(units):
                     if wd is not None:
                         wd.unit = u
+                    if mark is not None:
+                        mark[UNIT] = i
                     u.step(t, h)
                 for u in units:
                     u.pull(t_next)
             else:
-                for u in units:
+                for i, u in enumerate(units):
                     if wd is not None:
                         wd.unit = u
+                    if mark is not None:
+                        mark[UNIT] = i
                     u.push(t)
                     u.step(t, h)
                     u.pull(t_next)
@@ -586,5 +682,7 @@ class Simulation:
             if progress is not None and k >= next_p:
                 progress(k, n)
                 next_p += p_every
+        if rec is not None:
+            rec.phase(_supervisor.FINISHING)
         if progress is not None:
             progress(n, n)

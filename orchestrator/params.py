@@ -20,7 +20,7 @@ import re
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass
 
-from .errors import UsageError
+from .errors import UsageError, did_you_mean
 from .fmi import Variable
 from .ssp import ParameterBinding, ParameterValue
 from .units import Unit, UnitError, conversion
@@ -119,24 +119,33 @@ def binding_layers(owners: Sequence[tuple[int, str, list[ParameterBinding]]]) ->
     for i in order:
         _, prefix, bindings = owners[i]
         for b in bindings:
-            layers.append(Layer([_mapped(v, b, prefix) for v in b.values], b.units, strict=False))
+            layers.append(Layer([m for v in b.values for m in _mapped(v, b, prefix)], b.units, strict=False))
     return layers
 
 
-def _mapped(v: ParameterValue, b: ParameterBinding, owner_prefix: str) -> ParameterValue:
-    """Apply the binding's prefix and parameter mapping; return the value under its flat name."""
+def _mapped(v: ParameterValue, b: ParameterBinding, owner_prefix: str) -> list[ParameterValue]:
+    """Apply the binding's prefix and parameter mapping; the values under their flat names.
+
+    SSP 1.0 (``ssm:ParameterMapping``): with a mapping, only the parameters that a ``MappingEntry`` names are
+    applied, one entry per target (a source may feed several targets), each with its own transformation
+    (linear: ``target = factor * source + offset``; Boolean/Integer/Enumeration value maps). Without a mapping,
+    every parameter is applied under ``prefix + name``.
+    """
     name = b.prefix + v.name
-    value = v.value
+    if not b.mapping:
+        return [ParameterValue(owner_prefix + name, v.type, v.value, v.unit, v.origin)]
+    out = []
     for entry in b.mapping:
-        if entry.source in (name, v.name):
-            name = entry.target
-            if entry.linear is not None and v.type in ("Real", "Integer"):
-                value = entry.linear[0] * float(value) + entry.linear[1]
-                v = ParameterValue(v.name, "Real", value, None if entry.suppress_unit_conversion else v.unit, v.origin)
-            elif entry.value_map is not None and value in entry.value_map:
-                value = entry.value_map[value]
-            break
-    return ParameterValue(owner_prefix + name, v.type, value, v.unit, v.origin)
+        if entry.source not in (name, v.name):
+            continue
+        value, type_, unit = v.value, v.type, v.unit
+        if entry.linear is not None and v.type in ("Real", "Integer"):
+            value, type_ = entry.linear[0] * float(value) + entry.linear[1], "Real"
+            unit = None if entry.suppress_unit_conversion else v.unit
+        elif entry.value_map is not None and value in entry.value_map:
+            value = entry.value_map[value]
+        out.append(ParameterValue(owner_prefix + entry.target, type_, value, unit, v.origin))
+    return out
 
 
 def _split(name: str, components: Mapping[str, Mapping[str, Variable]]) -> tuple[str, Variable] | None:
@@ -149,8 +158,21 @@ def _split(name: str, components: Mapping[str, Mapping[str, Variable]]) -> tuple
     return best
 
 
+INT32_MIN, INT32_MAX = -(2**31), 2**31 - 1  # fmi2Integer is a C int: a larger value would wrap
+
+
 def coerce(value: ParameterValue, var: Variable, units: Mapping[str, Unit]) -> object:
-    """The value converted to ``var``'s type (and unit); raises ValueError saying what is wrong."""
+    """The value converted to ``var``'s type (and unit); raises ValueError saying what is wrong.
+
+    Integer and Enumeration values must fit FMI's 32-bit ``fmi2Integer`` (a larger one would wrap).
+    """
+    x = _coerce(value, var, units)
+    if var.type in ("Integer", "Enumeration") and not INT32_MIN <= x <= INT32_MAX:
+        raise ValueError(f"{x} is outside FMI's 32-bit Integer range [{INT32_MIN}, {INT32_MAX}]")
+    return x
+
+
+def _coerce(value: ParameterValue, var: Variable, units: Mapping[str, Unit]) -> object:
     t, v = value.type, value.value
     if t == TEXT:
         return _parse_text(str(v), var)
@@ -241,7 +263,9 @@ def resolve(
         for value in layer.values:
             targets = _targets(value, components, system_inputs)
             if not targets:
-                msg = f"parameter '{value.name}' (from {value.origin}) matches no variable"
+                settable = [f"{c}.{v}" for c, vs in components.items() for v, var in vs.items() if var.settable]
+                hint = did_you_mean(value.name, [*settable, *system_inputs])
+                msg = f"parameter '{value.name}' (from {value.origin}) matches no variable{hint}"
                 (problems if layer.strict else warnings).append(msg + ("" if layer.strict else "; ignored"))
                 continue
             for comp, var, a, b in targets:

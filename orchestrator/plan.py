@@ -15,11 +15,11 @@ from __future__ import annotations
 import ctypes
 import fnmatch
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
-from .errors import CosimError, SimulationError
+from .errors import CosimError, SimulationError, did_you_mean
 from .fmi import FmuInstance
 from .system import System
 
@@ -58,7 +58,9 @@ class Channel:
         self.type = type_
         key = "Boolean" if type_ == "Boolean" else "Integer"
         self.set_call, self.get_call = f"fmi2Set{key}", f"fmi2Get{key}"
-        self.set_fn, self.get_fn = bare_function(inst.raw[self.set_call]), bare_function(inst.raw[self.get_call])
+        self.set_fn = self.get_fn = None  # an isolated instance has no raw: its unit calls the FMU elsewhere
+        if inst.raw is not None:
+            self.set_fn, self.get_fn = bare_function(inst.raw[self.set_call]), bare_function(inst.raw[self.get_call])
         self.n_in = self.n_out = 0
         self.copies: list = []
 
@@ -76,6 +78,25 @@ class Channel:
             st = self.get_fn(unit.comp, self.vr_out, ctypes.c_size_t(self.n_out), self.buf_out)
             if st > 1:
                 unit.inst.check(self.get_call, st, t)
+
+
+class StringChannel:
+    """The recorded String variables of one FMU: one fmi2GetString per step, decoded at once into ``texts``
+    (the FMU's pointers are valid only until its next call)."""
+
+    __slots__ = ("get_fn", "vr", "n", "buf", "texts")
+
+    def __init__(self, inst: FmuInstance, vrs: Sequence[int]):
+        self.get_fn = bare_function(inst.raw["fmi2GetString"]) if inst.raw is not None else None
+        self.vr, self.n = _vr_array(vrs), ctypes.c_size_t(len(vrs))
+        self.buf = (ctypes.c_char_p * len(vrs))()
+        self.texts = [""] * len(vrs)
+
+    def pull(self, unit: Unit, t: float) -> None:
+        st = self.get_fn(unit.comp, self.vr, self.n, self.buf)
+        if st > 1:
+            unit.inst.check("fmi2GetString", st, t)
+        self.texts[:] = [(b or b"").decode("utf-8", "replace") for b in self.buf]
 
 
 class Unit:
@@ -107,6 +128,7 @@ class Unit:
         "rget_mv",
         "rnames",
         "channels",
+        "strings",
         "check_finite",
         "init_links",
         "c_t",
@@ -125,6 +147,7 @@ class Unit:
         self.raff: list = []  # (input index, a, b): input = a * source + b, after the gather
         self.rnames: list[str] = []
         self.channels: list[Channel] = []
+        self.strings: StringChannel | None = None  # recorded String variables, when there are any
         self.check_finite = check_finite
         self.init_links: list = []  # (type, vr, src buffer, index, a, b) of parameter links
         self.c_t, self.c_h = ctypes.c_double(), ctypes.c_double()
@@ -146,6 +169,8 @@ class Unit:
         self.c_t.value, self.c_h.value = t, h
         st = self.do_step(self.comp, self.c_t, self.c_h, 1)
         if st > 1:
+            if st == 2:  # discard: the FMU may be ending the simulation (EndedByFmu), else an error
+                self.inst.step_discarded(t)
             self.inst.check("fmi2DoStep", st, t)
 
     def pull(self, t: float) -> None:
@@ -160,6 +185,8 @@ class Unit:
                     self._raise_non_finite(t)
         for ch in self.channels:
             ch.pull(self, t)
+        if self.strings is not None:
+            self.strings.pull(self, t)
 
     def _raise_non_finite(self, t: float) -> None:
         """Raise naming the first NaN/Inf output; return if there is none (the sum of finite values overflowed)."""
@@ -198,15 +225,16 @@ class Plan:
     rec_real_cols: np.ndarray  # their column positions in a result row (time is column 0)
     rec_int: np.ndarray
     rec_int_cols: np.ndarray
+    rec_str: list = field(default_factory=list)  # (text list of a StringChannel, index), one per String column
 
 
 def _reads(system: System, record) -> dict[str, dict[str, list]]:
-    """Per component and kind (Real, Integer, Boolean): the variables read each step (link sources, records)."""
+    """Per component and kind (Real, Integer, Boolean, String): the variables read each step (link sources, records)."""
     comps = {c.name: c for c in system.components}
-    reads: dict[str, dict[str, list]] = {c: {"Real": [], "Integer": [], "Boolean": []} for c in comps}
+    reads: dict[str, dict[str, list]] = {c: {"Real": [], "Integer": [], "Boolean": [], "String": []} for c in comps}
     wanted = [(lk.src, comps[lk.src].fmu.variables[lk.src_var]) for lk in system.links] + list(record)
     for comp, var in wanted:
-        kind = "Real" if var.type == "Real" else "Boolean" if var.type == "Boolean" else "Integer"
+        kind = var.type if var.type in ("Real", "Boolean", "String") else "Integer"
         if var not in reads[comp][kind]:
             reads[comp][kind].append(var)
     return reads
@@ -221,7 +249,8 @@ def build_plan(system: System, instances: dict[str, FmuInstance], record, check_
     units: dict[str, Unit] = {}
     r_off = i_off = 0
     for name, kinds in reads.items():
-        u = units[name] = Unit(name, instances[name], check_finite)
+        # the instance's own unit class: orchestrator.isolate's for an FMU in a process of its own
+        u = units[name] = getattr(instances[name], "unit_class", Unit)(name, instances[name], check_finite)
         rv = kinds["Real"]
         u.rvr_out, u.n_rout, u.rnames = _vr_array([v.vr for v in rv]), len(rv), [v.name for v in rv]
         u.c_rout = ctypes.c_size_t(len(rv))
@@ -237,16 +266,20 @@ def build_plan(system: System, instances: dict[str, FmuInstance], record, check_
             where.update({(name, v.name): (ch.buf_out, j, i_off + j) for j, v in enumerate(iv)})
             i_off += len(iv)
             u.channels.append(ch)
+        if kinds["String"]:
+            u.strings = StringChannel(instances[name], [v.vr for v in kinds["String"]])
+            where.update({(name, v.name): (u.strings.texts, j, None) for j, v in enumerate(kinds["String"])})
     _wire_inputs(system, {c.name: c for c in system.components}, units, where, rvals)
     for u in units.values():
         u.channels = [ch for ch in u.channels if ch.n_in or ch.n_out]
     rec_r = [(col, where[(c, v.name)][2]) for col, (c, v) in enumerate(record, 1) if v.type == "Real"]
-    rec_i = [(col, where[(c, v.name)][2]) for col, (c, v) in enumerate(record, 1) if v.type != "Real"]
+    rec_i = [(col, where[(c, v.name)][2]) for col, (c, v) in enumerate(record, 1) if v.type not in ("Real", "String")]
+    rec_s = [where[(c, v.name)][:2] for c, v in record if v.type == "String"]
 
     def idx(pairs, i):
         return np.array([p[i] for p in pairs], dtype=np.intp)
 
-    return Plan(units, rvals, ivals, idx(rec_r, 1), idx(rec_r, 0), idx(rec_i, 1), idx(rec_i, 0))
+    return Plan(units, rvals, ivals, idx(rec_r, 1), idx(rec_r, 0), idx(rec_i, 1), idx(rec_i, 0), rec_s)
 
 
 def _wire_inputs(system: System, comps, units: dict[str, Unit], where, rvals: np.ndarray) -> None:
@@ -287,7 +320,10 @@ def _wire_inputs(system: System, comps, units: dict[str, Unit], where, rvals: np
 def select_variables(system: System, patterns: Sequence[str] | None) -> list[tuple[str, object]]:
     """``(component, Variable)`` to record: every output by default, else those matching the glob patterns."""
     candidates = [
-        (c.name, v) for c in system.components for v in c.fmu.variables.values() if v.type in ("Real", *_INT_TYPES)
+        (c.name, v)
+        for c in system.components
+        for v in c.fmu.variables.values()
+        if v.type in ("Real", *_INT_TYPES, "String")
     ]
     if not patterns:
         return [(c, v) for c, v in candidates if v.causality == "output"]
@@ -295,8 +331,10 @@ def select_variables(system: System, patterns: Sequence[str] | None) -> list[tup
     for pat in patterns:
         hits = [(c, v) for c, v in candidates if fnmatch.fnmatchcase(f"{c}.{v.name}", pat)]
         if not hits:
+            hint = did_you_mean(pat, [f"{c}.{v.name}" for c, v in candidates])
             raise CosimError(
-                f"--variables '{pat}' matches no variable (outputs are e.g. {', '.join(system.variable_names()[:5])})"
+                f"--variables '{pat}' matches no variable"
+                + (hint or f" (outputs are e.g. {', '.join(system.variable_names()[:5])})")
             )
         for c, v in hits:
             if (c, v.name) not in seen:

@@ -23,6 +23,7 @@ import ctypes
 import difflib
 import fnmatch
 import math
+import sys
 import time as _time
 from collections.abc import Callable, Iterable, Mapping, Sequence
 from pathlib import Path
@@ -30,14 +31,17 @@ from pathlib import Path
 import numpy as np
 from fmpy.fmi2 import fmi2FMUstate
 
+from . import supervisor as _supervisor
 from .archive import DEFAULT_LIMITS, ArchiveLimits, Workspace
 from .errors import CosimError, InterruptedRun, SimulationError
-from .fmi import STATUS, FmuInstance, FmuModel, Variable
+from .fmi import STATUS, EndedByFmu, FmuInstance, Variable
+from .fmi3 import Fmi3Instance, Fmi3Model, open_fmu
+from .modelexchange import ModelExchangeInstance, SolverOptions
 from .params import coerce, python_values
 from .results import ResultWriter
 from .runstate import Clock, FmuState, LoggingInstance, Recorder, RunSummary
 from .ssp import ParameterValue
-from .stepping import SignalGuard, make_grid
+from .stepping import Grid, SignalGuard, make_grid
 from .tables import NUMERIC_TYPES, InputPlan, Inputs
 
 _CHUNK = 1024  # grid points whose table/array input values are computed at once
@@ -61,6 +65,11 @@ class FmuRunner:
         Raise :class:`SimulationError` when a recorded Real output is NaN or Inf (default True).
     limits : ArchiveLimits
         Zip-bomb limits for the extraction.
+    validation : str
+        ``"strict"`` (default) or ``"warn"``: run an FMU whose modelDescription fmpy rejects, its problems logged
+        as warnings (:class:`~orchestrator.fmi.FmuModel`).
+    solver : SolverOptions, optional
+        For a Model Exchange FMU: the solver between communication points (:mod:`orchestrator.modelexchange`).
 
     Always :meth:`close` it (or use ``with``): the instance is terminated and freed (unless it returned
     fmi2Fatal, see :meth:`orchestrator.fmi.FmuInstance.free`) and the temporary folder removed.
@@ -74,6 +83,8 @@ class FmuRunner:
         name: str | None = None,
         check_finite: bool = True,
         limits: ArchiveLimits = DEFAULT_LIMITS,
+        validation: str = "strict",
+        solver: SolverOptions | None = None,
     ):
         self.path = Path(path)
         self.label = self.path.name
@@ -85,9 +96,11 @@ class FmuRunner:
         self._states: list[FmuState] = []
         self._clock = Clock(0.0)
         self._ready = False  # in step mode: initialized, or a state was set
+        self.ended: EndedByFmu | None = None  # set when the FMU ended the last run (fmi2Terminated)
         self._failure: str | None = None  # status of the last failed call ("discard", "error", "fatal", ...)
         self.info: RunSummary | None = None
-        self.model = FmuModel(self.path, self.label, limits)  # no temporary folder for a file that is no FMU
+        self.model = open_fmu(self.path, self.label, limits, validation=validation)  # no folder for a non-FMU
+        self.solver = (solver or SolverOptions()).checked()
         self.params = self.typed_params(params)
         self._workspace = Workspace()
         try:
@@ -100,7 +113,13 @@ class FmuRunner:
 
     def _new_instance(self) -> None:
         self.model.extract(self._workspace)
-        self.instance = LoggingInstance(self.model, self.name, self._log)
+        if self.model.interface == "ModelExchange":
+            self.instance = _LoggingModelExchange(self.model, self.name, self._log)
+            self.instance.solver_options = self.solver
+        elif isinstance(self.model, Fmi3Model):
+            self.instance = _LoggingFmi3(self.model, self.name, self._log)
+        else:
+            self.instance = LoggingInstance(self.model, self.name, self._log)
         self._raw, self._component = self.instance.raw, None
         self.instance.instantiate()
         self._component = self.instance.fmu.component
@@ -192,8 +211,15 @@ class FmuRunner:
         return var
 
     def input_variable(self, name: str) -> Variable:
+        """A variable an input table (or ``inputs=``) may drive: an input, or a tunable parameter (FMI 2.0 lets
+        ``fmi2Set*`` change those between steps); a fixed parameter is refused with the reason."""
         var = self.variable(name)
-        if var.causality != "input":
+        if var.causality == "parameter" and var.variability != "tunable":
+            raise CosimError(
+                f"{self.label}: '{name}' is a {var.variability} parameter: FMI 2.0 allows only tunable parameters "
+                "to change during a run; set it before the run with --param / params="
+            )
+        if var.causality not in ("input", "parameter"):
             raise CosimError(f"{self.label}: '{name}' is not an input (causality '{var.causality}'){_roles_hint(self)}")
         if var.type not in NUMERIC_TYPES:
             raise CosimError(f"{self.label}: input '{name}' is a {var.type}; only numeric inputs can be driven")
@@ -227,7 +253,7 @@ class FmuRunner:
 
     def select(self, patterns: Sequence[str] | None) -> list[Variable]:
         """Variables to record: every output by default, else exact names or glob patterns, in that order."""
-        candidates = [v for v in self.model.variables.values() if v.type in NUMERIC_TYPES]
+        candidates = [v for v in self.model.variables.values() if v.type in (*NUMERIC_TYPES, "String")]
         if patterns is None:
             chosen = [v for v in candidates if v.causality == "output"]
         else:
@@ -237,9 +263,8 @@ class FmuRunner:
                     v for v in candidates if fnmatch.fnmatchcase(v.name, pat)
                 ]
                 if not hits:
-                    raise CosimError(
-                        f"{self.label}: '{pat}' matches no numeric variable{_did_you_mean(pat, self.variables)}"
-                    )
+                    hint = _did_you_mean(pat, self.variables)
+                    raise CosimError(f"{self.label}: '{pat}' matches no numeric or String variable{hint}")
                 for v in hits:
                     if v.name not in seen:
                         seen.add(v.name)
@@ -268,6 +293,8 @@ class FmuRunner:
             raise CosimError(f"{self.label}: {what}: the FMU is closed")
         if not self._ready:
             raise CosimError(f"{self.label}: {what}: call initialize() (or simulate(), or set_state()) first")
+        if self.ended is not None:
+            raise CosimError(f"{self.label}: {what}: {self.ended}; call initialize() (or simulate()) to start anew")
 
     def _set_groups(self, pairs: Iterable[tuple[Variable, object]], t: float) -> None:
         groups: dict[str, tuple[list, list]] = {}
@@ -316,6 +343,7 @@ class FmuRunner:
             self.instance.exit_initialization(start)
         self._clock = Clock(start)
         self._ready = True
+        self.ended = None
 
     def _reset(self) -> None:
         """fmi2Reset for the next run; after fmi2Fatal (or a failed reset) a fresh instance instead."""
@@ -405,7 +433,7 @@ class FmuRunner:
         inputs: Inputs | None = None,
         outputs: Sequence[str] | None = None,
         params: Mapping[str, object] | None = None,
-        interpolation: str = "hold",
+        interpolation: str = "auto",
         output: str | Path | None = None,
         keep: bool = True,
         progress: Callable[[int, int], None] | None = None,
@@ -413,12 +441,12 @@ class FmuRunner:
     ) -> np.ndarray | None:
         """Initialize at ``start_time`` and run to ``stop_time``; return the rows (see :meth:`run`)."""
         h = self._step_size(step, new_run=True)
-        grid = make_grid(float(start_time), float(stop_time), h, None)
+        grid = make_grid(float(start_time), float(stop_time), h, None, fixed_step=self._fixed_step())
         plan = InputPlan(self, inputs, grid.n_steps, h, interpolation)
         recorder = Recorder(self, outputs)
         self._start(grid.t0, grid.stop, self._merged(params), plan.start_values(grid.t0))
         self._clock.use(h)
-        return self._execute(plan, recorder, grid.n_steps, h, output, keep, progress, handle_signals)
+        return self._execute(plan, recorder, grid, output, keep, progress, handle_signals)
 
     def run(
         self,
@@ -427,7 +455,7 @@ class FmuRunner:
         *,
         inputs: Inputs | None = None,
         outputs: Sequence[str] | None = None,
-        interpolation: str = "hold",
+        interpolation: str = "auto",
         output: str | Path | None = None,
         keep: bool = True,
         progress: Callable[[int, int], None] | None = None,
@@ -443,44 +471,80 @@ class FmuRunner:
         self._require_ready("run")
         h = self._step_size(step)
         self._clock.use(h)
-        grid = make_grid(self._clock.time, float(stop_time), h, None)
+        grid = make_grid(self._clock.time, float(stop_time), h, None, fixed_step=self._fixed_step())
         plan = InputPlan(self, inputs, grid.n_steps, h, interpolation)
         recorder = Recorder(self, outputs)
-        return self._execute(plan, recorder, grid.n_steps, h, output, keep, progress, handle_signals)
+        return self._execute(plan, recorder, grid, output, keep, progress, handle_signals)
 
-    def _execute(self, plan, recorder, n, h, output, keep, progress, handle_signals) -> np.ndarray | None:
+    def _fixed_step(self) -> str | None:
+        """The FMU's name when it cannot take a shorter last step (canHandleVariableCommunicationStepSize=false)."""
+        return None if self.model.can_handle_variable_step else self.label
+
+    def _execute(self, plan, recorder, grid: Grid, output, keep, progress, handle_signals) -> np.ndarray | None:
+        n, h = grid.n_steps, grid.h
         writer = ResultWriter(recorder.names, recorder.types, n + 1 if keep else 0, output, keep)
-        self.info = RunSummary(n, h, self._clock.time, self._clock.anchor + (self._clock.k + n) * h, output)
+        self.info = RunSummary(n, h, self._clock.time, grid.stop, output)
+        self.ended = None
         wall0 = _time.perf_counter()
+        ok = False
         with SignalGuard(handle_signals) as guard:
             try:
-                self._loop(plan, recorder, writer, n, h, progress, guard)
+                self._loop(plan, recorder, writer, grid, progress, guard)
+                ok = True
+            except EndedByFmu as end:  # not an error: the FMU asked to end the simulation (fmi2Terminated)
+                self._end_run(end, recorder, writer)
+                ok = True
             except SimulationError as exc:
                 exc.results = writer.array()  # the rows before the failure (also on disk)
                 raise
             finally:
-                writer.close()
+                writer.close(None if ok else sys.exc_info()[1])  # the status file says how the run ended
                 self.info.rows, self.info.wall_time = writer.n, _time.perf_counter() - wall0
         return writer.array()
 
-    def _loop(self, plan: InputPlan, recorder: Recorder, writer, n: int, h: float, progress, guard) -> None:
+    def _end_run(self, end: EndedByFmu, recorder: Recorder, writer) -> None:
+        """The FMU ended the simulation at ``end.time``: a last row there (FMI 2.0 allows fmi2Get* after the
+        discarded step), the clock moved to it; further steps need a new run."""
+        last = self._clock.time
+        if end.time > last:
+            recorder.record(end.time, writer)
+        self._clock.anchor, self._clock.k = max(end.time, last), 0
+        self.info.stop_time = self._clock.anchor
+        self.ended = end
+
+    def _loop(self, plan: InputPlan, recorder: Recorder, writer, grid: Grid, progress, guard) -> None:
+        n, h = grid.n_steps, grid.h
         plan.bind(self.instance, self._check)
         recorder.bind(self.instance, self._check)
         do_step, comp = self._raw["fmi2DoStep"], self._component
         anchor, k0 = self._clock.anchor, self._clock.k
         p_every = max(1, n // 200)
+        rec = _supervisor.record()  # a supervised child: where the run is, for the parent (no cost otherwise)
+        mark, K = (rec.ints if rec is not None else None), _supervisor.K
+        if rec is not None:
+            rec.begin_run([self.name], anchor + k0 * h, h, n, self.info.output)
+            rec.phase(_supervisor.STEPPING, 0)
         for j0 in range(0, n + 1, _CHUNK):
             j1 = min(n + 1, j0 + _CHUNK)
             times = (anchor + (k0 + np.arange(j0, j1)) * h).tolist()  # same doubles as anchor + k * h
+            if j1 == n + 1:
+                times[-1] = grid.stop  # the last row is at the stop time exactly
             plan.load(j0, j1, times)
             for i, t in enumerate(times):
                 plan.apply(i, t)
                 recorder.record(t, writer)
                 j = j0 + i
                 if j == n:
+                    if not grid.divides:
+                        self._clock.anchor, self._clock.k = grid.stop, 0  # off the grid after a shorter step
                     break
-                st = do_step(comp, t, h, 0)
+                if mark is not None:
+                    mark[K] = j
+                st = do_step(comp, t, h if j + 1 < n else grid.step_size(j), 0)
                 if st > 1:
+                    if st == 2:  # discard: the FMU may be ending the simulation (EndedByFmu), else an error
+                        with self._calls():
+                            self.instance.step_discarded(t)
                     self._check("fmi2DoStep", st, t)
                 self._clock.k = k0 + j + 1
                 self.info.steps = j + 1
@@ -494,7 +558,9 @@ class FmuRunner:
     def _require_state_support(self) -> None:
         if self.instance is None:
             raise CosimError(f"{self.label}: FMU state: the FMU is closed")
-        if not self.model.md.coSimulation.canGetAndSetFMUstate:
+        md = self.model.md
+        part = md.coSimulation if self.model.interface == "CoSimulation" else md.modelExchange
+        if not part.canGetAndSetFMUstate:
             raise CosimError(f"{self.label}: the FMU does not support fmi2GetFMUstate (canGetAndSetFMUstate=false)")
 
     def get_state(self) -> FmuState:
@@ -515,6 +581,7 @@ class FmuRunner:
         if state.clock is None and time is None:
             raise CosimError(f"{self.label}: set_state: a deserialized state carries no time; give time=...")
         self._check("fmi2SetFMUstate", self._raw["fmi2SetFMUstate"](self._component, state.pointer), time)
+        self.ended = None
         if time is None:
             self._clock.restore(state.clock)
         else:
@@ -563,6 +630,14 @@ class FmuRunner:
         return state
 
 
+class _LoggingModelExchange(LoggingInstance, ModelExchangeInstance):
+    """A Model Exchange instance that keeps the FMU's messages, as :class:`LoggingInstance` does."""
+
+
+class _LoggingFmi3(LoggingInstance, Fmi3Instance):
+    """An FMI 3.0 instance that keeps the FMU's messages, as :class:`LoggingInstance` does."""
+
+
 def _did_you_mean(name: str, pool: Iterable[str]) -> str:
     close = difflib.get_close_matches(name, list(pool), n=3, cutoff=0.6)
     return f" (did you mean {', '.join(repr(c) for c in close)}?)" if close else ""
@@ -586,7 +661,7 @@ def simulate_fmu(
     start_time: float | None = None,
     params: Mapping[str, object] | None = None,
     inputs: Inputs | None = None,
-    interpolation: str = "hold",
+    interpolation: str = "auto",
     outputs: Sequence[str] | None = None,
     output: str | Path | None = None,
     keep: bool = True,

@@ -46,6 +46,10 @@ class Recorder:
                 vr = (ctypes.c_uint * len(cols))(*[self.variables[i].vr for i in cols])
                 buf = (C_TYPES[type_] * len(cols))()
                 self.groups.append((type_, np.array(cols) + 1, vr, buf, np.ctypeslib.as_array(buf)))
+        strings = [v.vr for v in self.variables if v.type == "String"]
+        self.strings = (
+            ((ctypes.c_uint * len(strings))(*strings), (ctypes.c_char_p * len(strings))()) if strings else None
+        )
 
     def bind(self, instance: FmuInstance, check: StatusCheck) -> None:
         """Read ``instance`` (the runner's current one) from now on; ``check`` handles a failed fmi2Get* status."""
@@ -65,7 +69,14 @@ class Recorder:
                 s = sum(buf)
                 if s - s:  # NaN or Inf somewhere (inf - inf is NaN): name the first
                     self._raise_non_finite(cols, view, t)
-        writer.append(row)
+        if self.strings is None:
+            writer.append(row)
+            return
+        vr, buf = self.strings
+        st = self._raw["fmi2GetString"](self._component, vr, len(buf), buf)
+        if st > 1:
+            self._check("fmi2GetString", st, t)
+        writer.append(row, [(b or b"").decode("utf-8", "replace") for b in buf])
 
     def _raise_non_finite(self, cols, view, t: float) -> None:
         for c, x in zip(cols, view.tolist(), strict=True):

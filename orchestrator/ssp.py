@@ -7,6 +7,7 @@ say is cross-checked in :mod:`orchestrator.check`, and the flattened model is bu
 from __future__ import annotations
 
 import urllib.parse
+import zipfile
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -27,6 +28,17 @@ FMU_TYPE = "application/x-fmu-sharedlibrary"
 SSV_TYPE = "application/x-ssp-parameter-set"
 SSM_TYPE = "application/x-ssp-parameter-mapping"
 TYPES = ("Real", "Integer", "Boolean", "String", "Enumeration", "Binary")
+# SSP 2.0 type elements that are FMI 2.0 types under another name (Float64 is a double, Int32 a C int)
+TYPE_ALIASES = {"Float64": "Real", "Int32": "Integer"}
+# SSP 2.0 elements this master does not run (FMI 3.0 types, clocks, arrays): refused by name
+UNSUPPORTED_20 = {
+    **dict.fromkeys(
+        ("Float32", "Int8", "UInt8", "Int16", "UInt16", "UInt32", "Int64", "UInt64"),
+        "an FMI 3.0 type; FMI 2.0 FMUs have Real (Float64), Integer (Int32), Boolean, String, Enumeration",
+    ),
+    "Clock": "clocks (FMI 3.0) are not supported",
+    "Dimension": "array connectors and parameters are not supported",
+}
 OSP_ANNOTATION = "com.opensimulationplatform"
 OMS_ANNOTATION = "org.openmodelica"
 
@@ -132,6 +144,7 @@ class SsdDocument:
     step_source: str | None  # which annotation gave the step
     label: str  # the SSD for messages, e.g. "models.ssp:SystemStructure.ssd"
     root: Path  # folder the SSD's relative URIs resolve against
+    warnings: list[str] = field(default_factory=list)  # e.g. sources outside the SSP, allowed by the caller
 
 
 # --------------------------------------------------------------------------------------- the package
@@ -147,6 +160,7 @@ def open_package(
     path = Path(path)
     if not path.exists():
         raise SspError(f"{path}: no such file or directory")
+    _refuse_non_ssp(path, ssd_name, limits)
     if path.is_dir():
         root = path
     elif path.suffix.lower() == ".ssd":
@@ -155,7 +169,7 @@ def open_package(
         root, ssd_name = path.parent, path.name
     else:
         root = workspace.new_dir("ssp")
-        archive.extract_archive(path, root, str(path), limits)
+        archive.extract_archive(path, root, str(path), limits, workspace.budget)
     name = ssd_name or DEFAULT_SSD
     ssd = root / name
     if not ssd.is_file():
@@ -165,20 +179,51 @@ def open_package(
     return root, ssd, f"{path}:{name}" if not path.is_dir() else str(ssd)
 
 
-def resolve_uri(root: Path, uri: str, where: str) -> Path:
-    """The file a relative SSP URI names, refusing anything outside the SSP root."""
+OSP_STRUCTURE = "OspSystemStructure.xml"
+
+
+def _refuse_non_ssp(path: Path, ssd_name: str | None, limits=archive.DEFAULT_LIMITS) -> None:
+    """A bare FMU or an OSP system structure where an SSP is expected: say what it is and what to use."""
+    osp = (
+        f"{path}: OSP system structure files are not SSP; write a SystemStructure.ssd for it (SSP 1.0/2.0) "
+        "or run it with libcosim"
+    )
+    if path.is_dir():
+        if not (path / (ssd_name or DEFAULT_SSD)).is_file() and (path / OSP_STRUCTURE).is_file():
+            raise SspError(osp)
+        return
+    suffix = path.suffix.lower()
+    if path.name == OSP_STRUCTURE or (suffix == ".xml" and b"OspSystemStructure" in path.read_bytes()[:4096]):
+        raise SspError(osp)
+    if suffix == ".ssd" or not zipfile.is_zipfile(path):
+        return  # an SSD, or not a zip: the usual reading says what is wrong
+    if suffix == ".fmu" or archive.read_member(path, "modelDescription.xml", str(path), limits) is not None:
+        raise SspError(f"{path} is an FMU, not an SSP: use `cosim simulate {path}`")
+
+
+def resolve_uri(root: Path, uri: str, where: str, *, allow_outside: bool = False) -> Path:
+    """The file a relative SSP URI names, refusing anything outside the SSP root.
+
+    ``allow_outside`` (an unpacked SSP folder, on the caller's explicit request) accepts ``..`` paths that leave
+    the folder, as OSP's published examples use; a scheme, a fragment or an absolute path stay refused.
+    """
     parsed = urllib.parse.urlsplit(uri)
     if parsed.scheme or parsed.netloc:
         raise SspError(f"{where}: source '{uri}' is not a relative URI; only files inside the SSP are supported")
     if parsed.fragment or uri.startswith("#"):
         raise SspError(f"{where}: source '{uri}' uses a fragment; references into other SSDs are not supported")
     rel = urllib.parse.unquote(parsed.path)
-    if rel.startswith("/") or ".." in Path(rel).parts:
-        raise SspError(f"{where}: source '{uri}' leaves the SSP folder; refused")
+    if "\x00" in rel:  # %00: no file name holds a NUL byte (and Path() would raise on it)
+        raise SspError(f"{where}: source '{uri}' contains a NUL byte (%00); refused")
+    hint = "" if allow_outside else " (for an unpacked SSP folder, --allow-outside-sources accepts it)"
+    if rel.startswith("/"):
+        raise SspError(f"{where}: source '{uri}' is an absolute path; refused")
+    if ".." in Path(rel).parts and not allow_outside:
+        raise SspError(f"{where}: source '{uri}' leaves the SSP folder; refused{hint}")
     target = (root / rel).resolve()
     base = root.resolve()
-    if base not in target.parents:
-        raise SspError(f"{where}: source '{uri}' leaves the SSP folder; refused")
+    if base not in target.parents and not allow_outside:
+        raise SspError(f"{where}: source '{uri}' leaves the SSP folder; refused{hint}")
     return target
 
 
@@ -227,10 +272,10 @@ def read_connectors(node) -> list[Connector]:
         return out
     for c in _children(holder, "ssd", "Connector"):
         type_, unit = None, None
-        for t in TYPES:
+        for t in (*TYPES, *TYPE_ALIASES):
             tnode = c.find(_q("ssc", t))
             if tnode is not None:
-                type_, unit = t, tnode.get("unit")
+                type_, unit = TYPE_ALIASES.get(t, t), tnode.get("unit")
                 break
         out.append(Connector(c.get("name"), c.get("kind"), type_, unit, c.sourceline))
     return out
@@ -257,8 +302,9 @@ def read_parameter_set(root_el, where: str) -> tuple[list[ParameterValue], dict[
     values = []
     params = root_el.find(_q("ssv", "Parameters"))
     for p in params.findall(_q("ssv", "Parameter")) if params is not None else ():
-        for t in TYPES:
-            v = p.find(_q("ssv", t))
+        for t0 in (*TYPES, *TYPE_ALIASES):
+            v = p.find(_q("ssv", t0))
+            t = TYPE_ALIASES.get(t0, t0)
             if v is not None:
                 if t == "Binary":
                     values.append(ParameterValue(p.get("name"), t, v.get("value"), None, where))
@@ -278,12 +324,33 @@ def _load_document(path: Path, where: str, schema: str, root_tag: str):
     except OSError as exc:
         raise SspError(f"{where}: cannot read ({exc.strerror})") from None
     root_el = xmlsafe.parse_xml(data, where)
-    problems = xmlsafe.schema_problems(root_el, schema, where)
+    version = xmlsafe.ssp_version(root_el)
+    problems = xmlsafe.schema_problems(root_el, schema, where, version)
     if problems:
-        raise ValidationError(problems, f"{where} is not valid against the SSP 1.0 schema")
+        raise ValidationError(problems, f"{where} is not valid against the SSP {version} schema")
     if etree.QName(root_el).localname != root_tag:
         raise SspError(f"{where}: expected a {root_tag} document")
+    problems = unsupported_elements(root_el, where, version)
+    if problems:
+        raise ValidationError(problems, where)
     return root_el
+
+
+def unsupported_elements(root_el, where: str, version: str) -> list[str]:
+    """SSP 2.0 elements of the SSP namespaces that this master does not run, each named with its line."""
+    if version != "2.0":
+        return []
+    spaces = set(NS.values())
+    out = []
+    for el in root_el.iter():
+        if not isinstance(el.tag, str):
+            continue
+        q = etree.QName(el)
+        if q.namespace in spaces and q.localname in UNSUPPORTED_20:
+            prefix = next(p for p, ns in NS.items() if ns == q.namespace)
+            why = UNSUPPORTED_20[q.localname]
+            out.append(f"{where} line {el.sourceline}: {prefix}:{q.localname} is not supported ({why})")
+    return out
 
 
 def read_ssv_file(path: Path, where: str | None = None) -> tuple[list[ParameterValue], dict[str, Unit]]:
@@ -313,9 +380,10 @@ def _inline_child(node, prefix: str, tag: str, schema: str, where: str):
     inline = node.find(_q(prefix, tag))
     if inline is None:
         return None
-    problems = xmlsafe.schema_problems(etree.ElementTree(inline), schema, where)
+    version = xmlsafe.ssp_version(inline)
+    problems = xmlsafe.schema_problems(etree.ElementTree(inline), schema, where, version)
     if problems:
-        raise ValidationError(problems, f"{where}: inline {tag} is not valid against the SSP 1.0 schema")
+        raise ValidationError(problems, f"{where}: inline {tag} is not valid against the SSP {version} schema")
     return inline
 
 
@@ -367,8 +435,10 @@ def read_bindings(node, root: Path, owner: str, label: str) -> list[ParameterBin
 class _Collector:
     """Gathers problems so that one pass reports all of them."""
 
-    def __init__(self) -> None:
+    def __init__(self, allow_outside: bool = False) -> None:
         self.problems: list[str] = []
+        self.warnings: list[str] = []
+        self.allow_outside = allow_outside
 
     def run(self, fn, *args, default=None):
         try:
@@ -391,13 +461,11 @@ def _read_component(c, root: Path, label: str, prefix: str, col: _Collector) -> 
             "SSDs as ssd:System elements)"
         )
         return None
-    implementation = c.get("implementation", "any")
-    if implementation == "ModelExchange":
-        col.problems.append(
-            f"{where}: implementation='ModelExchange' is not supported; this master runs FMI 2.0 "
-            "co-simulation FMUs (use 'CoSimulation' or 'any')"
-        )
-    path = col.run(resolve_uri, root, c.get("source"), where)
+    implementation = c.get("implementation", "any")  # ModelExchange: integrated by the master's solver
+    source = c.get("source") or ""
+    path = col.run(lambda: resolve_uri(root, source, where, allow_outside=col.allow_outside))
+    if path is not None and col.allow_outside and root.resolve() not in path.parents:
+        col.warnings.append(f"{where}: FMU '{source}' is outside the SSP folder (allowed by --allow-outside-sources)")
     bindings = col.run(read_bindings, c, root, flat, label, default=[])
     return Component(name, c.get("source"), path, implementation, read_connectors(c), bindings, c.sourceline)
 
@@ -432,9 +500,9 @@ def _read_system(node, root: Path, label: str, prefix: str, col: _Collector) -> 
             col.problems.append(f"{label} line {c.sourceline}: {kind} on connections is not supported")
         connections.append(
             Connection(
-                c.get("startElement"),
+                c.get("startElement") or None,  # "" (as OMSimulator writes for a system connector): not present
                 c.get("startConnector"),
-                c.get("endElement"),
+                c.get("endElement") or None,
                 c.get("endConnector"),
                 linear,
                 _bool(c.get("suppressUnitConversion")),
@@ -476,8 +544,10 @@ def _annotated_step(nodes) -> tuple[float | None, str | None, list[str]]:
     return None, None, problems
 
 
-def read_ssd(root: Path, ssd_file: Path, label: str) -> SsdDocument:
-    """Read, schema-validate and interpret an SSD; raise :class:`ValidationError` listing every problem."""
+def read_ssd(root: Path, ssd_file: Path, label: str, *, allow_outside: bool = False) -> SsdDocument:
+    """Read, schema-validate (SSP 1.0, or 2.0 for ``version="2.0"``) and interpret an SSD; raise
+    :class:`ValidationError` listing every problem. ``allow_outside``: FMU sources may leave the SSP folder
+    (:func:`resolve_uri`; each one is a warning in :attr:`SsdDocument.warnings`)."""
     try:
         data = ssd_file.read_bytes()
     except OSError as exc:
@@ -488,10 +558,12 @@ def read_ssd(root: Path, ssd_file: Path, label: str) -> SsdDocument:
             f"{label}: not an SSP 1.0 SystemStructureDescription (root element is "
             f"'{etree.QName(doc).localname}' in namespace '{etree.QName(doc).namespace}')"
         )
-    problems = xmlsafe.schema_problems(doc, "SystemStructureDescription.xsd", label)
+    version = xmlsafe.ssp_version(doc)
+    problems = xmlsafe.schema_problems(doc, "SystemStructureDescription.xsd", label, version)
     if problems:
-        raise ValidationError(problems, f"{label} is not valid against the SSP 1.0 schema")
-    col = _Collector()
+        raise ValidationError(problems, f"{label} is not valid against the SSP {version} schema")
+    col = _Collector(allow_outside)
+    col.problems.extend(unsupported_elements(doc, label, version))
     system = _read_system(doc.find(_q("ssd", "System")), root, label, "", col)
     exp = doc.find(_q("ssd", "DefaultExperiment"))
     start = float(exp.get("startTime")) if exp is not None and exp.get("startTime") else None
@@ -517,4 +589,5 @@ def read_ssd(root: Path, ssd_file: Path, label: str) -> SsdDocument:
         source,
         label,
         root,
+        col.warnings,
     )

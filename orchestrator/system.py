@@ -317,7 +317,9 @@ class System:
     experiment : Experiment
         Start, stop and step from the SSD (each may be None).
     warnings : list of str
-        Unconnected inputs, ignored parameter names, ...
+        Unconnected inputs, ignored parameter names, ... (each once; logged when the system was loaded)
+    notes : list of str
+        The part of :attr:`warnings` logged at INFO level only (inputs the SSD does not declare).
     """
 
     def __init__(
@@ -335,6 +337,7 @@ class System:
         warnings,
         workspace: archive.Workspace,
         units,
+        notes: Sequence[str] = (),
     ):
         self.name = name
         self.label = label
@@ -346,6 +349,7 @@ class System:
         self.layers = layers  # precedence layers of the SSD and load-time values
         self.parameters = parameters
         self.warnings: list[str] = warnings
+        self.notes: list[str] = list(notes)  # the warnings that were logged at INFO level only (cosim info shows them)
         self.workspace = workspace
         self.units = units
         doc = document

@@ -2,10 +2,17 @@
 
 Inputs (of :class:`~orchestrator.runner.FmuRunner`): a constant; a callable ``f(t)`` (called once per grid time,
 in order); a 1-D array with one value per grid time ``t_0 .. t_n``; a table, ``(times, values)`` for one input, or a
-structured array / CSV file with a ``time`` column and one column per input. ``interpolation="hold"`` takes the
-value of the last table row whose time is <= t (a row within 1e-9 h of t counts as reached; repeated times give
-steps), ``"linear"`` interpolates between rows (Integer and Boolean inputs always hold). Before the first row a
-table gives its first value, after the last row its last value.
+structured array / CSV file with a ``time`` column and one column per input. A column may also name a tunable
+parameter (set with ``fmi2Set*`` between steps; a fixed parameter is refused).
+
+Between table rows (``interpolation``; FMI 2.0: a continuous input varies between communication points, a discrete
+one and a parameter change only at events), the default ``"auto"`` treats each column by its variable: a continuous
+Real input is interpolated linearly; a discrete Real,
+an Integer, Enumeration or Boolean input and a tunable parameter are held (piecewise constant: the value of the
+last row whose time is <= t, a row within 1e-9 h of t counting as reached). A repeated time is an event: the later
+row wins from that time on. ``"hold"`` holds every column, ``"linear"`` interpolates every Real column (discrete
+Reals too); Integer, Enumeration and Boolean columns always hold. Before the first row a table gives its first
+value, after the last row its last value.
 """
 
 from __future__ import annotations
@@ -22,7 +29,7 @@ import numpy as np
 from .errors import CosimError
 from .fmi import C_TYPES, FMI_SET, FmuInstance, Variable
 
-INTERPOLATIONS = ("hold", "linear")
+INTERPOLATIONS = ("auto", "hold", "linear")
 SNAP = 1e-9  # a time within 1e-9 h of a grid point (or of a table row) is on it
 NUMERIC_TYPES = ("Real", "Integer", "Enumeration", "Boolean")  # the FMI types a run can drive and record
 
@@ -213,8 +220,16 @@ class InputPlan:
     def _block_of(self, v: _Varying, j0: int, j1: int, times: np.ndarray) -> np.ndarray:
         if v.array is not None:
             return v.array[j0:j1]
-        interpolation = self.interpolation if v.var.type == "Real" else "hold"
-        return table_values(v.table[0], v.table[1], times, interpolation, self.tol)
+        return table_values(v.table[0], v.table[1], times, self.column_interpolation(v.var), self.tol)
+
+    def column_interpolation(self, var: Variable) -> str:
+        """``"linear"`` or ``"hold"`` for a table column driving ``var`` (see the module docstring)."""
+        if var.type != "Real" or self.interpolation == "hold":
+            return "hold"
+        if self.interpolation == "linear":
+            return "linear"
+        continuous = var.causality == "input" and var.variability == "continuous"
+        return "linear" if continuous else "hold"
 
     def load(self, j0: int, j1: int, times: list[float]) -> None:
         """Precompute the array and table inputs for grid points ``j0 .. j1-1``."""

@@ -1,4 +1,4 @@
-"""Unit-test any FMI 2.0 co-simulation FMU on its own: a harness, result assertions and a pytest fixture.
+"""Unit-test any FMI 2.0 or FMI 3.0 co-simulation FMU on its own: a harness, result assertions and a pytest fixture.
 
 ::
 

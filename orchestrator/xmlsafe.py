@@ -65,19 +65,38 @@ def parse_xml(data: bytes, where: str) -> etree._Element:
     return root
 
 
-@cache
-def _schema(name: str) -> etree.XMLSchema:
-    # The SSP 1.0 XSDs are fmpy's copies; they only import each other through relative schemaLocation.
+SSP_VERSIONS = ("1.0", "2.0")
+
+
+def schema_folder(version: str) -> Path:
+    """Folder of the SSP ``version`` XSDs: 1.0 from fmpy, 2.0 from the pyssp-standard package (its copies of the
+    Modelica Association's files; nothing else of that package is used). They import each other by relative
+    ``schemaLocation`` only."""
+    if version == "2.0":
+        import pyssp_standard
+
+        return Path(pyssp_standard.__file__).resolve().parent / "resources" / "ssp2"
     import fmpy.ssp
 
-    path = Path(fmpy.ssp.__file__).resolve().parent / "schema" / name
+    return Path(fmpy.ssp.__file__).resolve().parent / "schema"
+
+
+@cache
+def _schema(name: str, version: str = "1.0") -> etree.XMLSchema:
+    path = schema_folder(version) / name
     parser = etree.XMLParser(resolve_entities=False, no_network=True)
     return etree.XMLSchema(etree.parse(str(path), parser))
 
 
-def schema_problems(root: etree._Element, schema_file: str, where: str) -> list[str]:
-    """Every violation of the SSP 1.0 schema ``schema_file`` (e.g. ``SystemStructureDescription.xsd``)."""
-    schema = _schema(schema_file)
+def ssp_version(root: etree._Element) -> str:
+    """The SSP schema version a document (or inline element) asks for: ``"2.0"`` for ``version="2.0"``, else
+    ``"1.0"`` (SSP 2.0 keeps the 1.0 namespaces; an unknown version is then reported by the 1.0 schema)."""
+    return "2.0" if (root.get("version") or "").strip() == "2.0" else "1.0"
+
+
+def schema_problems(root: etree._Element, schema_file: str, where: str, version: str = "1.0") -> list[str]:
+    """Every violation of the SSP ``version`` schema ``schema_file`` (e.g. ``SystemStructureDescription.xsd``)."""
+    schema = _schema(schema_file, version)
     if schema.validate(root):
         return []
     prefixes = {

@@ -187,6 +187,16 @@ def run_metrics(data: np.ndarray, timing: Timing = Timing(), *, eso: bool = True
     return out
 
 
+def metric_names(*, eso: bool = True) -> list[str]:
+    """Every key :func:`run_metrics` may return (SI names; ``settling_*`` only for channels with a step)."""
+    keys = [f"{m}_{ch}" for ch in CHANNELS for m in ("settling", "settling_off", "sse", "err_end", "peak_err_unc")]
+    keys += ["peak_err_unc", "t_peak_err_unc", "peak_yaw", "t_peak_yaw", "peak_yaw_unc"]
+    keys += ["peak_deflection", "peak_rate", "saturation_time"]
+    if eso:
+        keys += [f"{m}_{ch}" for ch in CHANNELS for m in ("eso_conv", "eso_rms", "eso_conv_hold")]
+    return keys
+
+
 ANGLE_KEYS = ("sse_", "err_end", "peak_err", "peak_yaw", "peak_deflection")
 
 

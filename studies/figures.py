@@ -7,6 +7,7 @@ inch; the default 110 keeps a three-panel figure near 100 kB).
 
 from __future__ import annotations
 
+import textwrap
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 
@@ -29,13 +30,28 @@ SURFACES = (
 DPI = 110
 
 
-def _save(fig, path: Path, dpi: int = DPI) -> Path:
+def _save(fig, path: Path, dpi: int = DPI, top: float = 1.0) -> Path:
+    """Lay out (``top``: the fraction of the height left to the axes, the rest holds a figure legend) and write."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    fig.tight_layout()
+    fig.tight_layout(rect=(0.0, 0.0, 1.0, top))
     fig.savefig(path, dpi=dpi)
     plt.close(fig)
     return path
+
+
+def _heading(fig, title: str, handles, labels, ncol: int) -> float:
+    """Title and legend above the axes (a legend never covers data); returns the ``top`` for :func:`_save`."""
+    height = fig.get_figheight()
+    rows = -(-len(labels) // ncol) if labels else 0
+    needed = (0.3 if title else 0.05) + 0.19 * rows  # inches: the title line, then the legend rows
+    top = 1.0 - needed / height
+    if title:
+        fig.suptitle(textwrap.fill(title, 90), fontsize=10, y=1.0 - 0.05 / height, va="top")
+    if labels:
+        fig.legend(handles, labels, loc="upper center", ncol=ncol, fontsize=8, frameon=False,
+                   bbox_to_anchor=(0.5, 1.0 - (0.3 if title else 0.05) / height))  # fmt: skip
+    return top
 
 
 def _zoom_limits(
@@ -72,11 +88,13 @@ def plot_attitude(
 
     ``zoom = (t0, t1)`` adds a right column showing that time window (the paper's "partial enlarged drawings")
     with the y axis fitted to the data there, or, for a channel in ``zoom_height_deg``, centred on the command at
-    ``t1`` with that half-height in degrees (to see a response enter its settling band).
+    ``t1`` with that half-height in degrees (to see a response enter its settling band). The legend (command and
+    runs) sits above the axes.
     """
     zoom_height_deg = zoom_height_deg or {}
     ncols = 2 if zoom else 1
-    fig, axes = plt.subplots(len(channels), ncols, figsize=(8 + 4 * (ncols - 1), 2.6 * len(channels)), squeeze=False)
+    fig, axes = plt.subplots(len(channels), ncols, figsize=(8 + 4 * (ncols - 1), 2.6 * len(channels) + 0.8),
+                             squeeze=False)  # fmt: skip
     first = next(iter(runs.values()))
     for row, ch in enumerate(channels):
         name = dict(CHANNELS)[ch]
@@ -88,16 +106,16 @@ def plot_attitude(
             for label, (t, y) in zip(runs, series[1:], strict=True):
                 ax.plot(t, y, lw=1.2, label=label)
             ax.grid(True, alpha=0.3)
+            ax.ticklabel_format(axis="y", useOffset=False)
+            ax.set_ylabel(f"{name} angle {ch} [deg]", fontsize=9)
             if col == 1:
                 _zoom_limits(ax, series, zoom, zoom_height_deg.get(ch))
-                ax.set_title(f"{name}, {zoom[0]:g}-{zoom[1]:g} s", fontsize=9)
-        axes[row, 0].set_ylabel(f"{ch}_deg ({name})")
-    axes[0, 0].legend(loc="best", fontsize=8)
+                ax.set_title(f"zoom: {name}, {zoom[0]:g}-{zoom[1]:g} s", fontsize=9)
     for col in range(ncols):
-        axes[-1, col].set_xlabel("time (s)")
-    if title:
-        axes[0, 0].set_title(title)
-    return _save(fig, path, dpi)
+        axes[-1, col].set_xlabel("time [s]")
+    handles, labels = axes[0, 0].get_legend_handles_labels()
+    top = _heading(fig, title, handles, labels, ncol=min(len(labels), 3))
+    return _save(fig, path, dpi, top)
 
 
 def plot_deflections(
@@ -107,19 +125,22 @@ def plot_deflections(
     limit_deg: float | None = None,
     dpi: int = DPI,
 ) -> Path:
-    """The six surface deflections (deg) of one run; ``limit_deg`` draws the deflection limits."""
-    fig, ax = plt.subplots(figsize=(8, 4))
+    """The six surface deflections (deg) of one run; ``limit_deg`` draws the deflection limits, labelled."""
+    fig, ax = plt.subplots(figsize=(8, 4.6))
     for var, label in SURFACES:
         ax.plot(data["time"], data[f"plant.{var}"] * RAD2DEG, lw=1.1, label=label)
     if limit_deg is not None:
         for sign in (1.0, -1.0):
-            ax.axhline(sign * limit_deg, color="k", ls=":", lw=1.0)
-    ax.set_xlabel("time (s)")
-    ax.set_ylabel("deflection (deg)")
-    ax.set_title(title)
+            ax.axhline(
+                sign * limit_deg, color="k", ls=":", lw=1.0, label=f"+-{limit_deg:g} deg limit" if sign > 0 else None
+            )
+        ax.set_ylim(-1.15 * limit_deg, 1.15 * limit_deg)
+    ax.set_xlabel("time [s]")
+    ax.set_ylabel("deflection [deg]")
     ax.grid(True, alpha=0.3)
-    ax.legend(ncol=3, fontsize=8)
-    return _save(fig, path, dpi)
+    handles, labels = ax.get_legend_handles_labels()
+    top = _heading(fig, title, handles, labels, ncol=4)
+    return _save(fig, path, dpi, top)
 
 
 def plot_disturbance(
@@ -129,15 +150,15 @@ def plot_disturbance(
     title: str = "",
     dpi: int = DPI,
 ) -> Path:
-    """True lumped disturbance D (plant) and its ESO estimate z3 per channel (rad/s^2)."""
-    fig, axes = plt.subplots(len(channels), 1, figsize=(8, 2.6 * len(channels)), sharex=True, squeeze=False)
+    """True lumped disturbance D (plant) and its ESO estimate D_hat per channel [rad/s2], eq. (16)-(17)."""
+    fig, axes = plt.subplots(len(channels), 1, figsize=(8, 2.6 * len(channels) + 0.6), sharex=True, squeeze=False)
     for ax, ch in zip(axes[:, 0], channels, strict=True):
-        ax.plot(data["time"], data[f"plant.D_{ch}"], "k", lw=1.4, label=f"D_{ch} (true)")
-        ax.plot(data["time"], data[f"eso.D_hat_{ch}"], "r--", lw=1.1, label=f"D_hat_{ch} (ESO)")
-        ax.set_ylabel(f"{dict(CHANNELS)[ch]} (rad/s^2)")
+        ax.plot(data["time"], data[f"plant.D_{ch}"], "k", lw=1.4, label="D, true (plant)")
+        ax.plot(data["time"], data[f"eso.D_hat_{ch}"], "r--", lw=1.1, label="D_hat, estimate (ESO)")
+        ax.set_ylabel(f"{dict(CHANNELS)[ch]} D_{ch} [rad/s2]", fontsize=9)
+        ax.ticklabel_format(axis="y", useOffset=False)
         ax.grid(True, alpha=0.3)
-        ax.legend(loc="best", fontsize=8)
-    axes[-1, 0].set_xlabel("time (s)")
-    if title:
-        axes[0, 0].set_title(title)
-    return _save(fig, path, dpi)
+    axes[-1, 0].set_xlabel("time [s]")
+    handles, labels = axes[0, 0].get_legend_handles_labels()
+    top = _heading(fig, title, handles, labels, ncol=2)
+    return _save(fig, path, dpi, top)

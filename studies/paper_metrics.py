@@ -54,6 +54,47 @@ def paper_focus(names: Sequence[str]) -> list[str]:
     return picked
 
 
+def paper_names(recorded: Sequence[str]) -> list[str]:
+    """Every metric :func:`paper_metrics` may return (display names), whatever the run records."""
+    return list(analysis.to_display(dict.fromkeys(analysis.metric_names(eso=True), 0.0)))
+
+
+_WORDS = (  # longest stems first: settling_off before settling
+    ("settling_off", "settling time after the pulse", "s"),
+    ("settling", "settling time from the step", "s"),
+    ("sse", "steady-state error", None),
+    ("err_end", "error at the end of the pulse", None),
+    ("t_peak_err_unc", "time of the peak error", "s"),
+    ("peak_err_unc", "peak error after the uncertainty", None),
+    ("t_peak_yaw", "time of the peak yaw error", "s"),
+    ("peak_yaw_unc", "peak yaw error after the uncertainty", None),
+    ("peak_yaw", "peak yaw error", None),
+    ("peak_deflection", "peak surface deflection", None),
+    ("peak_rate", "peak surface rate", None),
+    ("saturation_time", "time at a deflection limit", "s"),
+    ("eso_conv_hold", "ESO convergence, pulse held", "s"),
+    ("eso_conv", "ESO convergence", "s"),
+    ("eso_rms", "ESO RMS error", "fraction of the range of D"),
+)
+_AXES = {"phi": "roll", "theta": "pitch", "psi": "yaw"}
+
+
+def paper_describe(name: str) -> str:
+    """A metric of :func:`paper_names` in words with its unit: ``settling_theta`` -> "settling time from the step,
+    pitch [s]", ``peak_err_unc_deg`` -> "peak error after the uncertainty [deg]"."""
+    stem, unit = name, None
+    for suffix, u in (("_deg_s", "deg/s"), ("_deg", "deg")):
+        if stem.endswith(suffix):
+            stem, unit = stem[: -len(suffix)], u
+    axis = next((a for ch, a in _AXES.items() if stem.endswith("_" + ch)), None)
+    if axis is not None:
+        stem = stem.rsplit("_", 1)[0]
+    for key, words, u in _WORDS:
+        if stem == key:
+            return f"{words}{', ' + axis if axis else ''} [{unit or u or '-'}]"
+    return name
+
+
 PAPER = MetricsPlugin(
     "paper",
     paper_metrics,
@@ -61,4 +102,6 @@ PAPER = MetricsPlugin(
     needs=NEEDS,
     focus=paper_focus,
     description="the paper's attitude, surface and ESO metrics (studies.analysis.run_metrics)",
+    names=paper_names,
+    describe=paper_describe,
 )

@@ -8,6 +8,7 @@ text around the numbers is chosen by the measurement (a claim that fails is said
 from __future__ import annotations
 
 import math
+import os
 import platform
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
@@ -83,6 +84,14 @@ def figure_lines(figures: Mapping[str, str], key: str, caption: str) -> list[str
     return [f"![{caption}]({figures[key]})", ""] if key in figures else [f"({caption}: no figure, run missing)", ""]
 
 
+def _load() -> str:
+    """``, load average L`` (1 min, when the report is written): the condition the wall times were measured in."""
+    try:
+        return f", load average {os.getloadavg()[0]:.2f} at the end"
+    except (AttributeError, OSError):  # not on every platform
+        return ""
+
+
 def section_header(m: Measured, meta: Meta) -> list[str]:
     steps = {o.step for o in m.outcomes.values() if o.step}
     step = ", ".join(f"{s * 1e3:g} ms" for s in sorted(steps)) or "n/a"
@@ -97,8 +106,9 @@ def section_header(m: Measured, meta: Meta) -> list[str]:
         f"    {meta.command}",
         "",
         f"{len(m.outcomes)} runs of {meta.stop_time:g} s (communication step {step}, Gauss-Seidel master) on "
-        f"{meta.jobs} worker processes ({meta.cores} cores, Python {platform.python_version()}): "
-        f"**{meta.runs_wall:.0f} s wall for the runs, {meta.total_wall:.0f} s with figures and tables**. "
+        f"{meta.jobs} worker processes ({meta.cores} cores, Python {platform.python_version()}{_load()}): "
+        f"**{meta.runs_wall:.0f} s wall for the runs, {meta.total_wall:.0f} s with figures and tables**; the "
+        "wall time grows with the machine's other load. "
         f"{len(failed)} runs failed" + (f" ({', '.join(failed)})." if failed else "."),
         "Raw data next to this report when generated: `runs/<run>.csv` (SI units) and `metrics.csv` (degrees).",
         "",

@@ -16,11 +16,15 @@ of the paper's ambiguities (``docs/prototype.md``, ``docs/reproduction.md``):
 Names are ``<law>[-eso]-<plant>[-rad][-bucmd][-eps<value>]``, e.g. ``ifntsm-eso-plus``, ``ntsm-nominal``,
 ``ifntsm-eso-plus-rad-eps6``; ``default`` is the SSP's own default (IFNTSM-ESO, +30 %, nothing overridden);
 ``nominal``, ``uncertain_plus`` and ``uncertain_minus`` are aliases of ``ifntsm-eso-<plant>``.
+
+What ``cosim scenario`` prints and puts in its figures' titles is :func:`describe_loop` of the values the loaded
+system will run with, not this name: a user's own controller or ``--param`` shows as what it is.
 """
 
 from __future__ import annotations
 
 import math
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 from orchestrator import CosimError
@@ -111,12 +115,92 @@ class Scenario:
         return Run(self.name, tuple(self.params().items()), self.parameter_sets(), self.label)
 
 
-DEFAULT_RUN = Run(DEFAULT_NAME, (), (), "the SSP's defaults (models.ssp: IFNTSM-ESO, +30 % uncertainty, e in degrees)")
+DEFAULT_RUN = Run(DEFAULT_NAME, (), (), "")  # labelled from the SSP's own values (describe_loop)
 
 GRAMMAR = (
     "expected <law>[-eso]-<plant>[-rad][-bucmd][-eps<value>] with law in ntsm, fntsm, fntsm_mn, ifntsm and plant "
     "in nominal, plus, minus (e.g. ifntsm-eso-plus, ntsm-nominal, ifntsm-eso-plus-rad-eps6), or 'default'"
 )
+
+
+def _percent(x: float) -> str:
+    return f"{100.0 * x:+.3g} %"
+
+
+def _plant_label(get: Callable[[str, str], object | None]) -> str:
+    k_i, k_c = (float(get("plant", v) or 0.0) for v in ("k_I", "k_C"))
+    cg = any(float(get("plant", v) or 0.0) != 0.0 for v in ("dx_cg", "dy_cg", "dz_cg"))
+    t_u = get("plant", "t_uncertainty")
+    when = f" from {float(t_u):g} s" if t_u is not None else ""
+    if k_i == 0.0 and k_c == 0.0:
+        return f"nominal plant{', CG offset' + when if cg else ''}"
+    text = f"{_percent(k_i)} uncertainty" if k_i == k_c else f"k_I {_percent(k_i)}, k_C {_percent(k_c)}"
+    return text + (" and CG offset" if cg else "") + when
+
+
+def _controller_label(get: Callable[[str, str], object | None], model: str | None) -> list[str]:
+    law = get("controller", "law")
+    names = {v: LAW_LABELS[k] for k, v in LAWS.items() if k != "fntsm_mn"}
+    if law is None or int(law) not in names:
+        return [f"controller {model}" if model else "controller of the SSP"]
+    parts = [names[int(law)] + ("-ESO" if _truthy(get("controller", "use_eso")) else "")]
+    scale = get("controller", "error_scale")
+    if scale is not None:
+        scale = float(scale)
+        parts.append(
+            "e in degrees" if math.isclose(scale, DEGREES) else "e in rad" if scale == 1.0 else f"e x {scale:g}"
+        )
+    if get("controller", "eso_input_measured") is not None and not _truthy(get("controller", "eso_input_measured")):
+        parts.append("ESO fed B U_cmd")
+    eps = [get("controller", f"epsilon_{ch}") for ch in ("phi", "theta", "psi")]
+    if all(e is not None for e in eps) and any(float(e) != 20.0 for e in eps):
+        shown = {f"{float(e):g}" for e in eps}
+        parts.append("epsilon = " + ("/".join(f"{float(e):g}" for e in eps) if len(shown) > 1 else shown.pop()))
+    return parts
+
+
+DESCRIBED = {
+    "controller": (
+        "law",
+        "use_eso",
+        "error_scale",
+        "eso_input_measured",
+        "epsilon_phi",
+        "epsilon_theta",
+        "epsilon_psi",
+    ),
+    "plant": ("k_I", "k_C", "dx_cg", "dy_cg", "dz_cg", "t_uncertainty"),
+}
+
+
+def describe_loop(
+    get: Callable[[str, str], object | None], model: str | None = None, overrides: Sequence[str] = ()
+) -> str:
+    """A label of the loop as it will run, from its values (not from the configuration's name).
+
+    ``get(component, variable)``: the value in effect (bindings, parameter sets, ``--param``, else the FMU's
+    start value) or ``None`` when the variable does not exist; ``model``: the controller FMU's model name, for a
+    controller that is not the paper's; ``overrides``: the user's ``COMP.VAR=VALUE`` texts, those the label does
+    not already say appended. E.g. "IFNTSM-ESO, e in degrees, +30 % uncertainty and CG offset from 5 s".
+    """
+    parts = _controller_label(get, model) + [_plant_label(get)]
+    for text in overrides:
+        comp, _, var = text.partition("=")[0].strip().partition(".")
+        if var not in DESCRIBED.get(comp, ()):
+            parts.append(text.strip())
+    return ", ".join(parts)
+
+
+def _truthy(v: object) -> bool:
+    return str(v).strip().lower() in ("1", "true", "yes", "on") if isinstance(v, str) else bool(v)
+
+
+def scenario_hint(name: str) -> str:
+    """Advice for a name that is not a configuration: the closest ones (``did you mean``)."""
+    from orchestrator import did_you_mean
+
+    known = [DEFAULT_NAME, *ALIASES, *(s.name for s in named_scenarios())]
+    return did_you_mean(name, known)
 
 
 def parse_scenario(name: str) -> Scenario | None:
@@ -132,12 +216,12 @@ def parse_scenario(name: str) -> Scenario | None:
         return None
     tokens = text.split("-")
     if len(tokens) < 2 or tokens[0] not in LAWS:
-        raise ScenarioError(f"scenario '{name}': {GRAMMAR}")
+        raise ScenarioError(f"scenario '{name}'{scenario_hint(name)}: {GRAMMAR}")
     law, rest = tokens[0], tokens[1:]
     eso = bool(rest) and rest[0] == "eso"
     rest = rest[1:] if eso else rest
     if not rest or rest[0] not in PLANTS:
-        raise ScenarioError(f"scenario '{name}': {GRAMMAR}")
+        raise ScenarioError(f"scenario '{name}'{scenario_hint(name)}: {GRAMMAR}")
     kwargs: dict[str, object] = {}
     for tok in rest[1:]:
         if tok == "rad" and "radians" not in kwargs:
@@ -150,7 +234,7 @@ def parse_scenario(name: str) -> Scenario | None:
             except ValueError:
                 raise ScenarioError(f"scenario '{name}': '{tok}' is not eps<number>") from None
         else:
-            raise ScenarioError(f"scenario '{name}': unexpected or repeated '{tok}'; {GRAMMAR}")
+            raise ScenarioError(f"scenario '{name}'{scenario_hint(name)}: unexpected or repeated '{tok}'; {GRAMMAR}")
     return Scenario(law=law, eso=eso, plant=rest[0], **kwargs)
 
 

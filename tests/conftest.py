@@ -30,3 +30,19 @@ def build_fmu(tmp_path_factory):
         return cache[name]
 
     return _build
+
+
+@pytest.fixture(scope="session")
+def build_fmu3(tmp_path_factory):
+    """``build_fmu3("plant") -> Path`` of the FMU's FMI 3.0 edition (``fmus.build3``); built once per session."""
+    from fmus.build3 import build_fmus3
+
+    dest = tmp_path_factory.mktemp("fmus_fmi3")
+    cache: dict[str, Path] = {}
+
+    def _build(name: str) -> Path:
+        if name not in cache:
+            cache[name] = build_fmus3(dest, [name])[name]
+        return cache[name]
+
+    return _build

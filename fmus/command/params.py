@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field, fields
+from typing import ClassVar
 
 CHANNELS = ("phi", "theta", "psi")
 SHAPES = {0: "step", 1: "pulse", 2: "doublet", 3: "sine"}
@@ -46,6 +47,12 @@ class CommandParams:
     psi_frequency: float = _p(0.5, "1/s", "Yaw sine frequency [Hz] (shape 3 only)")
     psi_wn: float = _p(0.0, "rad/s", "Yaw prefilter natural frequency; 0 = raw shape, no prefilter")
     psi_zeta: float = _p(1.0, "", "Yaw prefilter damping ratio (> 0 when psi_wn > 0)")
+
+    # the modelDescription's min/max (the shape codes and the prefilter frequency; the rest depends on the shape)
+    LIMITS: ClassVar[dict] = {
+        **{f"{ch}_shape": (0, 3) for ch in ("phi", "theta", "psi")},
+        **{f"{ch}_wn": (0.0, None) for ch in ("phi", "theta", "psi")},
+    }
 
 
 @dataclass(frozen=True, slots=True)

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field, fields
+from typing import ClassVar
 
 LAW_NAMES = {0: "NTSM", 1: "FNTSM", 2: "IFNTSM"}
 
@@ -48,6 +49,14 @@ class ControllerParams:
     Iy: float = _p(2183303.0, "kg.m2", "Nominal moment of inertia Iy used for B and F, eq. (8) (Table 1)")
     Iz: float = _p(1128960.0, "kg.m2", "Nominal moment of inertia Iz used for B and F, eq. (8) (Table 1)")
     Ixz: float = _p(-71383.0, "kg.m2", "Nominal product of inertia Ixz (tensor holds -Ixz, eq. 1) (Table 1)")
+
+    # the modelDescription's min/max (closed: check_params also refuses the strict ends, e.g. beta = 0)
+    LIMITS: ClassVar[dict] = {
+        "law": (0, 2),
+        **{name: (1, None) for name in ("h", "g", "m", "n")},
+        **{name: (0.0, None) for name in ("alpha", "beta", "gamma", "sigma", "error_scale", "Ix", "Iy", "Iz")},
+        **{f"epsilon_{a}": (0.0, None) for a in ("phi", "theta", "psi")},
+    }
 
 
 def _odd_problem(name: str, value: int) -> str | None:

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field, fields
+from typing import ClassVar
 
 OMEGA0_DEFAULT = 40.0  # rad/s, observer bandwidth of the defaults
 DELTA_DEFAULT = 0.01  # rad, linear zone of fal
@@ -58,6 +59,13 @@ class EsoParams:
     delta2: float = _p(DELTA_DEFAULT, "rad", "Linear-zone half-width of fal in the z2 equation, > 0")
     delta3: float = _p(DELTA_DEFAULT, "rad", "Linear-zone half-width of fal in the z3 equation, > 0")
     max_substep: float = _p(1e-3, "s", "Largest RK4 sub-step inside one communication step")
+
+    # the modelDescription's min/max (closed: check_params also refuses the strict ends, e.g. delta2 = 0)
+    LIMITS: ClassVar[dict] = {
+        **{name: (0.0, None) for name in ("beta1", "beta2", "beta3", "delta2", "delta3", "max_substep")},
+        "alpha2": (0.0, 1.0),
+        "alpha3": (0.0, 1.0),
+    }
 
 
 def linear_gains(p: EsoParams) -> tuple[float, float, float]:

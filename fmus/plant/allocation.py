@@ -25,6 +25,7 @@ from math import atan2 as _atan2
 from math import sqrt as _sqrt
 from typing import NamedTuple
 
+from .actuators import equivalent_time_constant
 from .aero import AeroConstants, effectiveness_matrix
 from .atmosphere import density
 
@@ -77,7 +78,7 @@ def make_allocator(p, aero_nominal: AeroConstants, inertia_inv, delta_trim) -> A
         A_v_trim=tuple(float(c) for c in A @ np.array(v_trim)),
         delta_max=(p.delta_max_ie, p.delta_max_ie, p.delta_max_oe, p.delta_max_oe, p.delta_max_dr),
         rate_max=(p.rate_max_ie, p.rate_max_ie, p.rate_max_oe, p.rate_max_oe, p.rate_max_dr),
-        tau=p.tau_act,
+        tau=equivalent_time_constant(p),
         rate_aware=bool(p.allocation_rate_aware),
         aero_on=bool(p.aero_on),
     )

@@ -53,15 +53,20 @@ def skew(v) -> list[list[float]]:
     return [[0.0, -z, y], [z, 0.0, -x], [-y, x, 0.0]]
 
 
-def make_dynamics_constants(p: AircraftParams, thrust: float, uncertain: bool) -> DynamicsConstants:
+def make_dynamics_constants(
+    p: AircraftParams, thrust: float, uncertain: bool, scale: float = 1.0
+) -> DynamicsConstants:
     """Constants of the nominal model (``uncertain`` False) or the true one with k_I, k_C and the CG offset.
 
-    The 6x6 mass matrix of eq. (1) is inverted here, once, with numpy.
+    ``scale`` (0..1) multiplies k_I, k_C and the CG offset: the uncertainty part-way through its ramp
+    (``t_uncertainty_ramp``). The 6x6 mass matrix of eq. (1) is inverted here with numpy.
     """
     import numpy as np
 
     k_I, k_C = (p.k_I, p.k_C) if uncertain else (0.0, 0.0)
     r = (p.dx_cg, p.dy_cg, p.dz_cg) if uncertain else (0.0, 0.0, 0.0)
+    if scale != 1.0:
+        k_I, k_C, r = scale * k_I, scale * k_C, (scale * r[0], scale * r[1], scale * r[2])
     inertia = inertia_tensor(p, 1.0 + k_I)
     D = np.array(skew(r))
     mass = np.block([[p.m * np.eye(3), -p.m * D], [p.m * D, np.array(inertia)]])

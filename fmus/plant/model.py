@@ -7,13 +7,19 @@ Nothing here knows FMI: ``slave.py`` is a thin wrapper, and tests and benchmarks
 Within one substep [t, t+h] the command is held, the allocator runs once at t on the state at t, the
 actuators are advanced exactly (``actuators.step_actuators``), and the rigid body is integrated by classic RK4
 with the deflections interpolated linearly between their values at t and t+h. The true (uncertain) model acts
-on substeps starting at t >= t_uncertainty (1e-9 relative tolerance for the rounding of t0 + k h).
+on substeps starting at t >= t_uncertainty (1e-9 relative tolerance for the rounding of t0 + k h); with
+``t_uncertainty_ramp`` > 0 it grows linearly over that time (constants rebuilt per substep until it is complete).
+
+Variants, all off by default (then the code path and every float operation are those of the first-order
+model): second-order actuators (``actuators.step_actuators2``, the surface rates kept in ``PlantState.rate``)
+and a transport delay of the six surface commands (a delay line on the substep grid, ``PlantState.queue``,
+filled with the trim deflections before t0 + delay_act).
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from math import asin as _asin
 from math import atan2 as _atan2
 from math import cos as _cos
@@ -21,7 +27,14 @@ from math import sin as _sin
 from math import sqrt as _sqrt
 from typing import NamedTuple
 
-from .actuators import ActuatorConstants, lag_factor, make_actuator_constants, step_actuators
+from .actuators import (
+    ActuatorConstants,
+    lag_factor,
+    make_actuator_constants,
+    second_order_transition,
+    step_actuators,
+    step_actuators2,
+)
 from .aero import SURFACES
 from .allocation import AllocatorTables, allocate_moments, make_allocator
 from .atmosphere import density
@@ -52,10 +65,12 @@ class DomainError(ValueError):
 
 
 class PlantState(NamedTuple):
-    """State of the plant between steps (JSON-friendly: two tuples of floats)."""
+    """State of the plant between steps (JSON-friendly: tuples of floats)."""
 
     x: tuple[float, ...]  # (12,) see dynamics.STATE_NAMES
     delta: tuple[float, ...]  # (6,) actual deflections [rad], order aero.SURFACES
+    rate: tuple[float, ...] = ()  # (6,) surface rates [rad/s], second-order actuators only
+    queue: tuple[tuple[float, ...], ...] = ()  # delayed surface commands [rad], oldest first (delay_act > 0)
 
 
 @dataclass(frozen=True)
@@ -69,6 +84,8 @@ class PlantModel:
     allocator: AllocatorTables
     actuators: ActuatorConstants
     t_switch: float  # s: the uncertain constants act from here on (t_uncertainty, less a rounding margin)
+    t_full: float = 0.0  # s: the ramp (t_uncertainty_ramp > 0) is complete from here on
+    cache: dict = field(default_factory=dict, compare=False)  # per substep: delay split, transition; ramp
 
 
 def build_model(p: AircraftParams) -> PlantModel:
@@ -87,7 +104,8 @@ def build_model(p: AircraftParams) -> PlantModel:
     uncertain = make_dynamics_constants(p, trim.thrust, uncertain=True)
     allocator = make_allocator(p, nominal.aero, nominal.inertia_inv, trim.deflections)
     t_switch = p.t_uncertainty - 1e-9 * max(1.0, abs(p.t_uncertainty))  # a grid time t0 + k h may fall just short
-    return PlantModel(p, trim, nominal, uncertain, allocator, make_actuator_constants(p), t_switch)
+    t_full = t_switch + p.t_uncertainty_ramp
+    return PlantModel(p, trim, nominal, uncertain, allocator, make_actuator_constants(p), t_switch, t_full)
 
 
 def initial_state(model: PlantModel) -> PlantState:
@@ -95,12 +113,78 @@ def initial_state(model: PlantModel) -> PlantState:
     p = model.params
     x = trim_state(p, model.trim.alpha, model.trim.V)
     x[3], x[4], x[5] = p.p_0, p.q_0, p.r_0
-    return PlantState(tuple(x), tuple(model.trim.deflections))
+    rate = (0.0,) * 6 if model.actuators.order == 2 else ()
+    return PlantState(tuple(x), tuple(model.trim.deflections), rate)
 
 
 def constants_at(model: PlantModel, t: float) -> DynamicsConstants:
-    """True-model constants from time ``t`` [s] on: the uncertain ones from t_uncertainty on."""
-    return model.uncertain if t >= model.t_switch else model.nominal
+    """True-model constants from time ``t`` [s] on: the uncertain ones from t_uncertainty on (ramped if asked)."""
+    if t < model.t_switch:
+        return model.nominal
+    if t < model.t_full:
+        return _ramp_constants(model, t)
+    return model.uncertain
+
+
+def uncertainty_fraction(p: AircraftParams, t: float) -> float:
+    """Fraction (0..1) of k_I, k_C and the CG offset acting at ``t`` [s]: a step, or a linear ramp."""
+    if t < p.t_uncertainty:
+        return 0.0
+    if p.t_uncertainty_ramp > 0.0:
+        return min(1.0, (t - p.t_uncertainty) / p.t_uncertainty_ramp)
+    return 1.0
+
+
+def _ramp_constants(model: PlantModel, t: float) -> DynamicsConstants:
+    """Constants part-way through the ramp; the last one is kept (outputs at t and the next substep share it)."""
+    last = model.cache.get("ramp")
+    if last is not None and last[0] == t:
+        return last[1]
+    p = model.params
+    k = make_dynamics_constants(p, model.trim.thrust, uncertain=True, scale=max(0.0, uncertainty_fraction(p, t)))
+    model.cache["ramp"] = (t, k)
+    return k
+
+
+def _delay_split(model: PlantModel, h: float) -> tuple[int, float]:
+    """delay_act / h = n + f: whole substeps and the fraction of one (cached per substep length)."""
+    key = ("delay", h)
+    split = model.cache.get(key)
+    if split is None:
+        m = model.params.delay_act / h
+        n = math.floor(m + 1e-9 * max(1.0, m))
+        f = m - n
+        split = model.cache[key] = (n, f if f > 1e-9 * max(1.0, m) else 0.0)
+    return split
+
+
+def delay_commands(model: PlantModel, queue, d_cmd, h: float):
+    """Push ``d_cmd`` (6 floats) into the delay line; return (the command delay_act ago, the new queue).
+
+    The command delay_act = (n + f) h ago is (1 - f) c[k - n] + f c[k - n - 1]; before t0 + delay_act the line
+    holds the trim deflections (what a zero command at trim asks for).
+    """
+    n, f = _delay_split(model, h)
+    need = n + (2 if f else 1)
+    queue = (*queue, tuple(d_cmd))
+    if len(queue) < need:
+        queue = (model.trim.deflections,) * (need - len(queue)) + queue
+    elif len(queue) > need:
+        queue = queue[len(queue) - need :]
+    out = queue[-1 - n]
+    if f:
+        older = queue[-2 - n]
+        out = tuple((1.0 - f) * a + f * b for a, b in zip(out, older, strict=True))
+    return out, queue
+
+
+def _transition(model: PlantModel, h: float):
+    key = ("phi", h)
+    phi = model.cache.get(key)
+    if phi is None:
+        act = model.actuators
+        phi = model.cache[key] = second_order_transition(h, act.omega, act.zeta)
+    return phi
 
 
 def rk4_step(t: float, x, h: float, d0, d_mid, d1, k: DynamicsConstants, k1=None) -> tuple[float, ...]:
@@ -162,11 +246,21 @@ def step(
         d_cmd = allocate_moments(command, state.x, d0, model.allocator, h)
     else:
         d_cmd = command
-    d1 = step_actuators(d0, d_cmd, h, act, factor)
+    queue = state.queue
+    if model.params.delay_act:
+        d_cmd, queue = delay_commands(model, queue, d_cmd, h)
+    rate = state.rate
+    if act.order == 2:
+        d1, rate = step_actuators2(d0, rate, d_cmd, h, act, _transition(model, h))
+    else:
+        d1 = step_actuators(d0, d_cmd, h, act, factor)
     a0, a1, a2, a3, a4, a5 = d0
     b0, b1, b2, b3, b4, b5 = d1
     d_mid = (0.5 * (a0 + b0), 0.5 * (a1 + b1), 0.5 * (a2 + b2), 0.5 * (a3 + b3), 0.5 * (a4 + b4), 0.5 * (a5 + b5))
-    return PlantState(rk4_step(t, state.x, h, d0, d_mid, d1, constants_at(model, t), k1), d1)
+    x = rk4_step(t, state.x, h, d0, d_mid, d1, constants_at(model, t), k1)
+    if rate or queue:
+        return PlantState(x, d1, rate, queue)
+    return PlantState(x, d1)
 
 
 def substeps(model: PlantModel, dt: float) -> tuple[int, float]:

@@ -10,12 +10,19 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field, fields
+from typing import ClassVar
 
 DEG = math.pi / 180.0
 
 
 def _p(default, unit: str, description: str):
     return field(default=default, metadata={"unit": unit, "description": description})
+
+
+_POSITIVE = (
+    "m", "S", "b", "c_A", "I_x", "I_y", "I_z", "Ma_0", "delta_max_ie", "delta_max_oe", "delta_max_dr",
+    "rate_max_ie", "rate_max_oe", "rate_max_dr", "tau_act", "w_ie", "w_oe", "w_dr", "max_substep",
+)
 
 
 @dataclass(frozen=True)
@@ -111,6 +118,14 @@ class AircraftParams:
     rate_max_oe: float = _p(100.0 * DEG, "rad/s", "outer elevon rate limit, +/- (Table 2: 100 deg/s)")
     rate_max_dr: float = _p(100.0 * DEG, "rad/s", "split drag rudder rate limit, +/- (Table 2: 100 deg/s)")
     tau_act: float = _p(0.05, "s", "time constant of every first-order actuator (assumed; paper gives none)")
+    actuator_order: int = _p(
+        1, "", "actuator model: 1 first-order lag (tau_act), 2 second-order (omega_act, zeta_act); same limits"
+    )
+    omega_act: float = _p(40.0, "rad/s", "natural frequency of the second-order actuators (actuator_order 2)")
+    zeta_act: float = _p(0.7, "", "damping ratio of the second-order actuators (actuator_order 2)")
+    delay_act: float = _p(
+        0.0, "s", "transport delay of the six surface commands (substeps plus a fraction; 0: none)"
+    )
 
     # --- uncertainty injection, eqs. (3)-(5) ---------------------------------------------------------
     k_I: float = _p(0.0, "", "inertia uncertainty: true tensor = (1+k_I) I, eq. (3) (Section 4: +/-0.3)")
@@ -121,6 +136,9 @@ class AircraftParams:
     dy_cg: float = _p(0.0, "m", "true CG offset along body y from the reference point (Section 4: 2% c_A)")
     dz_cg: float = _p(0.0, "m", "true CG offset along body z from the reference point (Section 4: 2% c_A)")
     t_uncertainty: float = _p(5.0, "s", "time from which k_I, k_C and the CG offset act (Section 4: 5 s)")
+    t_uncertainty_ramp: float = _p(
+        0.0, "s", "k_I, k_C and the CG offset grow linearly from 0 over this time from t_uncertainty (0: a step)"
+    )
 
     # --- allocation and switches ---------------------------------------------------------------------
     allocation: bool = _p(
@@ -143,11 +161,23 @@ class AircraftParams:
     # --- numerics --------------------------------------------------------------------------------------
     max_substep: float = _p(0.001, "s", "largest fixed RK4 substep inside one do_step")
 
-
-_POSITIVE = (
-    "m", "S", "b", "c_A", "I_x", "I_y", "I_z", "Ma_0", "delta_max_ie", "delta_max_oe", "delta_max_dr",
-    "rate_max_ie", "rate_max_oe", "rate_max_dr", "tau_act", "w_ie", "w_oe", "w_dr", "max_substep",
-)
+    # the modelDescription's min/max: the closure of what check_params accepts (it also refuses the strict
+    # ends, m = 0 or Ma_0 = 0.95); the inertia tensor and the CG offset are checked together, not here
+    LIMITS: ClassVar[dict] = {
+        **{name: (0.0, None) for name in _POSITIVE},
+        "Ma_0": (0.0, 0.95),
+        "max_substep": (0.0, 0.1),
+        "g_0": (0.0, None),
+        "h_0": (0.0, 32000.0),
+        "alpha_0": (-30.0 * DEG, 30.0 * DEG),
+        "k_I": (-1.0, None),
+        "k_C": (-1.0, None),
+        "actuator_order": (1, 2),
+        "omega_act": (0.0, None),
+        "zeta_act": (0.0, None),
+        "delay_act": (0.0, 1.0),
+        "t_uncertainty_ramp": (0.0, None),
+    }
 
 
 def check_params(p: AircraftParams) -> list[str]:
@@ -180,6 +210,15 @@ def check_params(p: AircraftParams) -> list[str]:
         problems.append(f"k_I = {p.k_I:g} must be > -1 (true inertia (1+k_I) I must stay positive)")
     if p.k_C <= -1.0:
         problems.append(f"k_C = {p.k_C:g} must be > -1 (a moment scale 1+k_C <= 0 reverses every moment)")
+    if p.actuator_order not in (1, 2):
+        problems.append(f"actuator_order = {p.actuator_order} must be 1 (first-order) or 2 (second-order)")
+    for name in ("omega_act", "zeta_act"):
+        if not getattr(p, name) > 0.0:
+            problems.append(f"{name} = {getattr(p, name):g} must be > 0 (second-order actuator)")
+    if not 0.0 <= p.delay_act <= 1.0:
+        problems.append(f"delay_act = {p.delay_act:g} s must be within 0 .. 1 s")
+    if p.t_uncertainty_ramp < 0.0:
+        problems.append(f"t_uncertainty_ramp = {p.t_uncertainty_ramp:g} s must be >= 0 (0: a step)")
     if p.max_substep > 0.1:
         problems.append(f"max_substep = {p.max_substep:g} s is too coarse for RK4 and actuators; use <= 0.1")
     if not problems:

@@ -21,7 +21,6 @@ from ifntsm_plant.model import (
 )
 from ifntsm_plant.params import AircraftParams, check_params
 from ifntsm_plant.trim import TrimError
-from pythonfmu.enums import Fmi2Status
 
 _SURFACE_TEXT = {
     "ie_l": "left inner elevon", "ie_r": "right inner elevon", "oe_l": "left outer elevon",
@@ -126,7 +125,7 @@ class BwbAircraft(SlaveBase):
         trim = self._model.trim
         if trim.solved:
             self.log(f"plant: trimmed at alpha = {trim.alpha:.6f} rad, delta_e = {trim.delta_e:.6f} rad, "
-                     f"thrust = {trim.thrust:.1f} N", Fmi2Status.ok)  # fmt: skip
+                     f"thrust = {trim.thrust:.1f} N")  # fmt: skip
 
     def _initialize(self, params: AircraftParams) -> None:
         self._model = None
@@ -176,7 +175,12 @@ class BwbAircraft(SlaveBase):
         if self._state is None:
             return {}
         x, delta = list(self._state.x), list(self._state.delta)
-        return {_STATE_KEY: {"x": x, "delta": delta, "steps": self._steps}}
+        saved = {"x": x, "delta": delta, "steps": self._steps}
+        if self._state.rate:  # second-order actuators
+            saved["rate"] = list(self._state.rate)
+        if self._state.queue:  # delayed surface commands
+            saved["queue"] = [list(c) for c in self._state.queue]
+        return {_STATE_KEY: saved}
 
     def restore_hidden_state(self, saved: dict) -> None:
         hidden = saved[_STATE_KEY]
@@ -185,7 +189,8 @@ class BwbAircraft(SlaveBase):
         params = self.current_params()
         if self._model is None or params != self._model.params:  # fresh instance, or other parameter values
             self._model = build_model(params)
-        x, delta = (tuple(float(v) for v in hidden[key]) for key in ("x", "delta"))
-        self._state = PlantState(x, delta)
+        x, delta, rate = (tuple(float(v) for v in hidden.get(key, ())) for key in ("x", "delta", "rate"))
+        queue = tuple(tuple(float(v) for v in c) for c in hidden.get("queue", ()))
+        self._state = PlantState(x, delta, rate, queue)
         self._rates = None
         self._steps = int(hidden["steps"])

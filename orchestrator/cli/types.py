@@ -15,12 +15,29 @@ from __future__ import annotations
 
 import argparse
 import math
+import re
 from collections.abc import Callable
 from typing import TypeVar
 
 from ..params import split_assignment
 
 T = TypeVar("T")
+
+
+# what argparse takes for a negative number rather than an option: also 1e3 forms, inf and nan (its own
+# pattern, ^-\d+$|^-\d*\.\d+$, makes ``--start-time -1e3`` a usage error)
+NEGATIVE_NUMBER = re.compile(r"^-(\d+\.?\d*|\.\d+)([eE][-+]?\d+)?$|^-(inf|infinity|nan)$", re.IGNORECASE)
+
+
+class CosimArgumentParser(argparse.ArgumentParser):
+    """An :class:`argparse.ArgumentParser` that reads ``-1e3`` (and ``-inf``) as a value, not as an option.
+
+    Its subparsers are of the same class (argparse creates them with the parent's class).
+    """
+
+    def __init__(self, *args, **kwargs):
+        super().__init__(*args, **kwargs)
+        self._negative_number_matcher = NEGATIVE_NUMBER
 
 
 def number(text: str) -> float:
@@ -31,8 +48,16 @@ def number(text: str) -> float:
         raise argparse.ArgumentTypeError(f"'{text}' is not a number") from None
 
 
+def finite_number(text: str) -> float:
+    """A finite float (no ``nan``, ``inf``; ``1e999`` overflows to inf and is refused too)."""
+    value = number(text)
+    if not math.isfinite(value):
+        raise argparse.ArgumentTypeError(f"'{text}' is not a finite number")
+    return value
+
+
 def positive_number(text: str) -> float:
-    """A finite float > 0 (a time, a step, a timeout [s])."""
+    """A finite float > 0 (a time, a step, a timeout [s], a size)."""
     value = number(text)
     if not math.isfinite(value):
         raise argparse.ArgumentTypeError(f"'{text}' is not a finite number")

@@ -52,7 +52,7 @@ def test_run_options(ssp, tmp_path, capsys):
                 "2",
                 "--step",
                 "0.05",
-                "--output-interval",
+                "--record-interval",
                 "0.5",
                 "--algorithm",
                 "jacobi",
@@ -126,19 +126,16 @@ def test_check_lists_every_problem_and_exits_1(tmp_path, test_fmus, capsys):
 
 
 def test_error_is_one_line_and_exit_1(ssp, capsys):
-    assert main(["run", str(ssp), "--step", "0.3"]) == 1
+    assert main(["run", str(ssp), "--record-interval", "0.25"]) == 1
     err = capsys.readouterr().err.strip().splitlines()
-    assert (
-        err[-1] == "error: step 0.3 s does not divide the interval [0, 1] s (3.33333 steps); choose a step "
-        "that gives a whole number of steps"
-    )
+    assert err[-1] == "error: output interval 0.25 s is not a multiple of the step 0.1 s"
 
 
 def test_debug_shows_the_traceback(ssp):
     from orchestrator import CosimError
 
     with pytest.raises(CosimError):
-        main(["run", str(ssp), "--step", "0.3", "--debug"])
+        main(["run", str(ssp), "--record-interval", "0.25", "--debug"])
 
 
 @pytest.mark.parametrize(
@@ -211,7 +208,7 @@ def test_interrupt_flushes_results_and_cleans_up(tmp_path, test_fmus, private_tm
     assert proc.returncode == code, err
     assert f"interrupted: interrupted by {signal.Signals(sig).name} at t=" in err
     assert f"results so far in {csv}" in err
-    r = read_results(csv)
+    r = read_results(csv, partial=True)  # an interrupted run's rows: read on request
     assert 100 <= len(r) < 2001
     np.testing.assert_allclose(np.diff(r["time"]), 0.01, rtol=1e-9)
     assert list(private_tmp.iterdir()) == []  # the unpacked SSP and FMU are gone
@@ -225,7 +222,7 @@ def test_fmu_failure_is_one_line_and_the_partial_results_stay(tmp_path, test_fmu
                 "faulty",
                 "Faulty.fmu",
                 [k.connector("y", "output")],
-                [k.inline_values({"mode": ("Integer", 1), "t_fault": ("Real", 0.5)})],
+                [k.inline_values({"mode": ("Integer", 2), "t_fault": ("Real", 0.5)})],
             )
         ],
     )
@@ -233,8 +230,7 @@ def test_fmu_failure_is_one_line_and_the_partial_results_stay(tmp_path, test_fmu
     out = tmp_path / "f.csv"
     assert main(["run", str(ssp), "-o", str(out)]) == 1
     err = [line for line in capsys.readouterr().err.splitlines() if line.startswith("error:")]
-    assert err == [
-        f"error: faulty: fmi2DoStep returned discard at t=0.5 s: deliberate discard at t=0.5 (100% "
-        f"planned) (results up to the failure in {out})"
-    ]
-    assert len(read_results(out)) == 6
+    assert len(err) == 1 and err[0].startswith("error: faulty: fmi2DoStep returned fatal at t=0.5 s: ")
+    assert "RuntimeError('deliberate exception at t=0.5')" in err[0]
+    assert err[0].endswith(f"(results up to the failure in {out})")
+    assert len(read_results(out, partial=True)) == 6

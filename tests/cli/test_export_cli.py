@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import os
 import platform
+import sys
 import zipfile
 from pathlib import Path
 
@@ -36,7 +37,7 @@ def _requirements(path: Path) -> list[Requirement]:
 def test_export_writes_the_fmus_the_ssp_and_what_they_need(built, tmp_path, capsys):
     out = tmp_path / "dist" / "fmus"  # created, parents too
     assert main(["export", str(out), "--fmus", str(built)]) == 0
-    assert f"ok: exported 4 FMUs, models.ssp, requirements.txt and README.txt to {out}" in capsys.readouterr().out
+    assert f"ok: exported 5 FMUs, models.ssp, requirements.txt and README.txt to {out}" in capsys.readouterr().out
     assert {p.name for p in out.iterdir()} == FILES
     for spec in FMUS.values():
         fmu = out / f"{spec.model_identifier}.fmu"
@@ -51,7 +52,7 @@ def test_export_writes_the_fmus_the_ssp_and_what_they_need(built, tmp_path, caps
             )
     with load_ssp(out / "models.ssp") as system:  # the exported SSP loads and wires all four FMUs
         assert sorted(c.name for c in system.components) == sorted(FMUS)
-        assert len(system.links) == 33
+        assert len(system.links) == 42
 
 
 def test_requirements_name_numpy_in_a_range_holding_the_installed_version(built, tmp_path):
@@ -66,6 +67,10 @@ def test_requirements_name_numpy_in_a_range_holding_the_installed_version(built,
     assert f"tested with numpy {np.__version__}" in text
     assert "needed by BwbAircraft" in text
     assert platform.python_version() in text  # the Python the FMUs were exported (here: built) with
+    # what the FMUs need, as measured (docs/other-tools.md): any patch release of that major.minor, no exact pin
+    version = f"{sys.version_info[0]}.{sys.version_info[1]}"
+    assert f"any CPython {version} (every {version}.x patch release)" in text
+    assert "must embed this Python version" not in text
 
 
 def test_readme_lists_every_file_and_the_host_recipe(built, tmp_path):
@@ -74,8 +79,9 @@ def test_readme_lists_every_file_and_the_host_recipe(built, tmp_path):
     readme = (out / "README.txt").read_text()
     for name in FILES - {"README.txt"}:
         assert name in readme
-    for needed in ("LD_PRELOAD", "PYTHONPATH", "PYTHONHOME", "file:///", "loggingOn", "docs/other-tools.md"):
+    for needed in ("libpython3.11", "COSIM_LIBPYTHON", "env -i", "file:///", "loggingOn", "docs/other-tools.md"):
         assert needed in readme
+    assert "LD_PRELOAD=/path" not in readme, "the self-loading FMUs need no preloaded libpython"
 
 
 def test_runtime_imports_follow_the_code_bundled_in_each_fmu(built):
@@ -83,7 +89,7 @@ def test_runtime_imports_follow_the_code_bundled_in_each_fmu(built):
         name: export.third_party(export.runtime_imports(built / f"{s.model_identifier}.fmu"))
         for name, s in FMUS.items()
     }
-    assert found == {"plant": {"numpy"}, "controller": set(), "eso": set(), "command": set()}
+    assert found == {"plant": {"numpy"}, "controller": set(), "eso": set(), "command": set(), "sensors": {"numpy"}}
 
 
 def _fake_fmu(path: Path, files: dict[str, str]) -> Path:

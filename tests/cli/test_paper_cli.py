@@ -34,9 +34,12 @@ def test_scenario_writes_results_and_prints_the_table(models_ssp, tmp_path, priv
     assert proc.returncode == 0, proc.stderr
     for suffix in (".csv", "_attitude.png", "_deflections.png", "_disturbance.png", "_metrics.csv"):
         assert (out / f"ifntsm-eso-plus{suffix}").stat().st_size > 0, suffix
-    assert "scenario ifntsm-eso-plus: IFNTSM-ESO, +30 % uncertainty" in proc.stdout
+    # the label comes from the values the loaded system runs with
+    assert "scenario ifntsm-eso-plus: IFNTSM-ESO, e in degrees, +30 % uncertainty and CG offset from 5 s" in proc.stdout
     assert "settling time from the step (s)" in proc.stdout
-    assert "steady-state error (deg)" not in proc.stdout  # its window (7-8 s) is past the 3 s run: row left out
+    # its window (7-8 s) is past the 3 s run: n/a, and why
+    assert "steady-state error (deg)                 n/a       n/a       n/a" in proc.stdout
+    assert "n/a: steady-state error: judged up to the step back at 8 s: needs the run to reach 8 s" in proc.stdout
     assert "peak yaw" in proc.stdout and "peak deflection" in proc.stdout and "peak rate" in proc.stdout
     assert "real-time factor" in proc.stdout
     r = read_results(out / "ifntsm-eso-plus.csv")

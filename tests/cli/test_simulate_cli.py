@@ -88,8 +88,8 @@ def test_input_table_with_linear_interpolation_and_variables(test_fmus, tmp_path
         (["--param", "k"], "error: --param 'k': expected NAME=VALUE"),
         (["--input", "missing.csv"], "error: --input 'missing.csv': no such file; give a CSV table or NAME=VALUE"),
         (["--input", "enable=maybe"], "error: Gain.fmu: input enable: 'maybe' is not a valid Boolean value"),
-        (["--step", "0.3"], "error: step 0.3 s does not divide the interval [0, 1] s"),
-        (["--variables", "zz"], "error: Gain.fmu: 'zz' matches no numeric variable"),
+        (["--step", "0"], "error: Gain.fmu: step 0 s must be a finite number > 0"),
+        (["--variables", "zz"], "error: Gain.fmu: 'zz' matches no numeric or String variable"),
     ],
 )
 def test_user_errors_are_one_line_and_exit_1(test_fmus, tmp_path, capsys, extra, message):
@@ -108,13 +108,12 @@ def test_missing_fmu_and_usage_errors(tmp_path, capsys):
 
 def test_a_failing_step_exits_1_and_keeps_the_rows(test_fmus, tmp_path, capsys):
     out = tmp_path / "f.csv"
-    args = ["simulate", str(test_fmus["faulty"]), "--param", "mode=1", "--param", "t_fault=0.5", "--step", "0.1"]
+    args = ["simulate", str(test_fmus["faulty"]), "--param", "mode=2", "--param", "t_fault=0.5", "--step", "0.1"]
     assert main([*args, "-o", str(out)]) == 1
     lines = capsys.readouterr().err.splitlines()
-    assert lines[0] == "[Faulty] deliberate discard at t=0.5 (100% planned)"  # the FMU's message, forwarded
-    assert lines[1].startswith("error: Faulty: fmi2DoStep returned discard at t=0.5 s: deliberate discard")
-    assert lines[1].endswith(f"(results up to the failure in {out})") and len(lines) == 2
-    np.testing.assert_allclose(read_results(out)["time"], np.arange(6) * 0.1, rtol=1e-15)
+    assert lines[-1].startswith("error: Faulty: fmi2DoStep returned fatal at t=0.5 s: RuntimeError('deliberate")
+    assert lines[-1].endswith(f"(results up to the failure in {out})")
+    np.testing.assert_allclose(read_results(out, partial=True)["time"], np.arange(6) * 0.1, rtol=1e-15)
 
 
 def test_help_has_an_example():
@@ -145,6 +144,6 @@ def test_interrupt_flushes_the_rows_and_cleans_up(test_fmus, tmp_path, private_t
     _, err = proc.communicate(timeout=30)
     assert proc.returncode == 130, err
     assert "interrupted: interrupted by SIGINT at t=" in err and f"results so far in {csv}" in err
-    r = read_results(csv)
+    r = read_results(csv, partial=True)  # an interrupted run's rows: read on request
     assert 100 <= len(r) < 2001
     np.testing.assert_allclose(np.diff(r["time"]), 0.01, rtol=1e-9)

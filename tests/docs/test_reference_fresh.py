@@ -148,7 +148,7 @@ def test_output_is_deterministic_and_independent_of_the_file_location(tmp_path):
 @pytest.mark.parametrize(
     ("xml", "message"),
     [
-        (MD.replace('fmiVersion="2.0"', 'fmiVersion="3.0"'), "FMI 3.0 FMU; cosim doc reads FMI 2.0"),
+        (MD.replace('fmiVersion="2.0"', 'fmiVersion="1.0"'), "FMI 1.0 FMU; cosim doc reads FMI 2.0 and FMI 3.0"),
         (MD.replace("<ModelExchange", "<Nothing"), "neither CoSimulation nor ModelExchange"),
         ("<?xml version='1.0'?><!DOCTYPE x [<!ENTITY e 'e'>]><fmiModelDescription/>", "DOCTYPE"),
     ],

@@ -18,7 +18,7 @@ from orchestrator import simulate_ssp
 
 REPO = Path(__file__).resolve().parents[2]
 
-FMUS = ("plant", "controller", "eso", "command")
+FMUS = ("plant", "controller", "eso", "command", "sensors")
 STOP, STEP = 0.05, 1e-3
 
 
@@ -38,7 +38,7 @@ def test_fmpy_loop_ends_where_the_orchestrator_ends(ssp):
                 ref = float(expected[f"{comp}.{var}"])
                 assert math.isclose(x, ref, rel_tol=1e-12, abs_tol=1e-12), f"{flavour}: {comp}.{var} {x} != {ref}"
                 compared += 1
-        assert compared >= 30  # every value the loop exchanges between the four FMUs
+        assert compared >= 39  # every value the loop exchanges between the five FMUs
 
 
 def test_cosim_child_writes_every_row(ssp):
@@ -51,7 +51,7 @@ def test_floor_child_measures_every_fmu_and_counts_the_calls(ssp):
     out = bench.child_floor({"ssp": str(ssp), "step": STEP})
     assert sorted(out["per_call"]) == sorted(FMUS)
     assert all(0.0 < t < 1e-3 for t in out["per_call"].values())
-    assert out["calls_per_step"] == 11  # 4 doStep, 4 getReal, 3 setReal (the command has no inputs)
+    assert out["calls_per_step"] == 14  # 5 doStep, 5 getReal, 4 setReal (the command has no inputs)
 
 
 def test_report_aligns_columns(capsys):

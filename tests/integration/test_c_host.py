@@ -1,11 +1,13 @@
 """The FMUs in a non-Python host: a small C program (``c_host/fmu_host.c``) drives each FMU's binary through
-the FMI 2.0 C API, with exactly the environment ``docs/other-tools.md`` tells a foreign simulator to provide,
-and its results must match a Python (fmpy) run of the same FMU.
+the FMI 2.0 C API, loading it with ``dlopen(RTLD_NOW | RTLD_LOCAL)`` as the standard's compliance checker does,
+and its results must match a Python (fmpy) run of the same FMU bit for bit.
 
-The host is compiled by the test with gcc. It knows nothing about Python: the FMU binary leaves the ``Py_*``
-symbols undefined, so the host process gets libpython through ``LD_PRELOAD`` (or ``--libpython``, the host
-loading it itself), and the embedded interpreter finds numpy through ``PYTHONPATH``. ``PYTHONHOME`` is
-removed: pointing it at a virtual environment kills the host (``docs/fmi-notes.md``).
+The host is compiled by the test with gcc. It knows nothing about Python, and it runs with an empty
+environment (``env -i``: no ``LD_PRELOAD``, no ``PYTHONPATH``, no ``PATH``): the FMUs are self-loading
+(``fmus/selfload.py``), their shim finds libpython, the standard library and numpy itself. Also checked: a
+``PATH`` that leads to another Python first (Debian's ``/usr/bin/python3``), the override variables, the
+system's libpython instead of the build interpreter's, an in-process Python of the wrong version, no usable
+Python at all, every FMU and a user's FMU fixed by ``cosim fmu fix`` in one process.
 
 Every case runs 1000 steps of 1 ms. Inputs are piecewise constant in time, the same rule in C and in Python
 (value ``v_i`` from time ``t_i`` on; switching times lie between communication points).
@@ -30,6 +32,8 @@ import numpy as np
 import pytest
 from fmpy import read_model_description
 from fmpy.fmi2 import FMU2Slave
+
+from fmus.build import FMUS
 
 HERE = Path(__file__).resolve().parent
 HOST_SOURCE = HERE / "c_host" / "fmu_host.c"
@@ -87,6 +91,9 @@ class HostRun:
 
 # ----------------------------------------------------------------------------------------- environment
 
+OTHER_PYTHON = Path("/usr/bin/python3")  # a Python the FMUs were not built with (Debian's, on the test machine)
+SYSTEM_LIBPYTHON = Path(f"/usr/lib/x86_64-linux-gnu/libpython{sys.version_info[0]}.{sys.version_info[1]}.so.1.0")
+
 
 def libpython_path() -> Path:
     """The shared libpython of the interpreter running the tests (the one that builds the FMUs)."""
@@ -100,17 +107,16 @@ def libpython_path() -> Path:
     return path
 
 
-def site_packages_with_numpy() -> Path:
-    return Path(np.__file__).resolve().parents[1]
+def plain_env(**extra: str) -> dict[str, str]:
+    """The environment of a plain host process: nothing at all (``env -i``), plus ``extra``."""
+    return dict(extra)
 
 
-def foreign_env(*, preload: bool = True) -> dict[str, str]:
-    """The environment of a foreign host process, as docs/other-tools.md prescribes."""
-    env = {k: v for k, v in os.environ.items() if k not in ("PYTHONHOME", "PYTHONPATH", "LD_PRELOAD")}
-    env["PYTHONPATH"] = str(site_packages_with_numpy())
-    if preload:
-        env["LD_PRELOAD"] = str(libpython_path())
-    return env
+def other_python_first() -> dict[str, str]:
+    """``PATH`` leading to another Python first: a bare ``Py_Initialize`` would take its standard library."""
+    if not OTHER_PYTHON.is_file() or OTHER_PYTHON.resolve().parent == Path(sys.base_prefix, "bin").resolve():
+        pytest.skip(f"{OTHER_PYTHON}: no Python other than the build's on this machine")
+    return plain_env(PATH=f"{OTHER_PYTHON.parent}:/bin")
 
 
 @pytest.fixture(scope="module")
@@ -142,13 +148,14 @@ def fmu_host(tmp_path_factory) -> Path:
 
 
 @pytest.fixture(scope="module")
-def extracted(build_fmu, tmp_path_factory):
-    """``extracted(name) -> (folder, model description)`` of the built FMU, extracted once per module."""
+def extracted(build_fmu, fixed_user_fmu, tmp_path_factory):
+    """``extracted(name) -> (folder, model description)`` of the built FMU (``"user"``: the user's PID FMU after
+    ``cosim fmu fix``), extracted once per module."""
     cache: dict[str, tuple[Path, object]] = {}
 
     def _extract(name: str):
         if name not in cache:
-            fmu = build_fmu(name)
+            fmu = fixed_user_fmu if name == "user" else build_fmu(name)
             folder = tmp_path_factory.mktemp(f"{name}_fmu")
             with zipfile.ZipFile(fmu) as z:
                 z.extractall(folder)
@@ -176,8 +183,7 @@ def amplitude(var, i: int) -> float:
 def constant_inputs(md) -> dict[int, Schedule]:
     """Every Real input held at start + amplitude from t = 0."""
     return {
-        v.valueReference: ((-math.inf, start_of(v) + amplitude(v, i)),)
-        for i, v in enumerate(real_vars(md, "input"))
+        v.valueReference: ((-math.inf, start_of(v) + amplitude(v, i)),) for i, v in enumerate(real_vars(md, "input"))
     }
 
 
@@ -232,23 +238,25 @@ def make_case(name: str, md) -> Case:
         return Case(name, "controller", doublet_inputs(md))
     if name == "command-prefiltered":
         return Case(name, "command", {}, real_params_by_name(md, COMMAND_PARAMS))
+    if name == "user-pid":  # set point steps, a measurement that follows late; saturates at u_max = 10
+        vr = {v.name: v.valueReference for v in real_vars(md, "input")}
+        return Case(name, "user", {vr["r"]: ((0.1005, 1.0), (0.6005, -6.0)), vr["y"]: ((0.3005, 0.4),)})
     fmu = name.split("-")[0]
+    if name.endswith("-doublets"):
+        return Case(name, fmu, doublet_inputs(md))
     return Case(name, fmu, constant_inputs(md))
 
 
-CASES = [
-    "plant-zero-moments",
-    "plant-moment-doublets",
-    "controller-doublets",
-    "eso-constant",
-    "command-prefiltered",
-]
+# One case per FMU (the one the state, heap and PATH checks rerun); any FMU added to FMUS gets doublets.
 STATE_CASES = {
     "plant": "plant-moment-doublets",
     "controller": "controller-doublets",
     "eso": "eso-constant",
     "command": "command-prefiltered",
 }
+STATE_CASES = {name: STATE_CASES.get(name, f"{name}-doublets") for name in FMUS}
+CASES = ["plant-zero-moments", *STATE_CASES.values(), "user-pid"]
+ALL_FMUS = [*FMUS, "user"]
 
 
 def schedule_value(schedule: Schedule, t: float) -> float:
@@ -343,16 +351,30 @@ def run_fmpy(folder: Path, md, case: Case) -> np.ndarray:
 
 @pytest.fixture(scope="module")
 def host_runs(fmu_host, extracted):
-    """``host_runs(case_name) -> HostRun`` with LD_PRELOAD, cached: several tests read the same run."""
+    """``host_runs(case_name) -> HostRun`` under ``env -i``, cached: several tests read the same run."""
     cache: dict[str, HostRun] = {}
 
     def _run(name: str) -> HostRun:
         if name not in cache:
             folder, md = extracted(name.split("-")[0])
-            cache[name] = run_host(host_command(fmu_host, folder, md, make_case(name, md)), foreign_env())
+            cache[name] = run_host(host_command(fmu_host, folder, md, make_case(name, md)), plain_env())
         return cache[name]
 
     return _run
+
+
+def case_of(fmu: str) -> str:
+    return "user-pid" if fmu == "user" else STATE_CASES[fmu]
+
+
+def copy_with_config(folder: Path, dest: Path, **settings: str) -> Path:
+    """A copy of the extracted FMU whose selfload.cfg has ``settings`` (key=value) replaced."""
+    shutil.copytree(folder, dest)
+    cfg = dest / "binaries" / "linux64" / "pythonfmu" / "selfload.cfg"
+    lines = cfg.read_text().splitlines()
+    lines = [f"{k}={settings[k]}" if (k := line.partition("=")[0]) in settings else line for line in lines]
+    cfg.write_text("\n".join(lines) + "\n")
+    return dest
 
 
 # ----------------------------------------------------------------------------------------------- tests
@@ -369,9 +391,7 @@ def test_host_run_matches_fmpy(name, host_runs, extracted):
     expected = run_fmpy(folder, md, make_case(name, md))
     assert host.shape == expected.shape == (STEPS + 1, len(header))
     assert np.all(np.isfinite(host)), f"{name}: non-finite outputs in the host run"
-    assert np.ptp(host[:, 1:], axis=0).max() > 0, (
-        f"{name}: every output constant; the comparison would be weak"
-    )
+    assert np.ptp(host[:, 1:], axis=0).max() > 0, f"{name}: every output constant; the comparison would be weak"
     np.testing.assert_allclose(host, expected, rtol=RTOL, atol=0, err_msg=f"{name}: C host differs from fmpy")
 
 
@@ -384,47 +404,147 @@ def test_plant_moment_doublets_move_the_aircraft(host_runs):
     assert changed.max() > 1e-6, "the plant's outputs do not react to its inputs in the C host"
 
 
+@pytest.mark.parametrize("fmu", ALL_FMUS)
+def test_path_leading_to_another_python_gives_the_same_run(fmu, fmu_host, extracted, host_runs):
+    """With ``/usr/bin`` (Debian's python3, another installation) first on PATH, a bare ``Py_Initialize`` ran
+    that installation's standard library under the build's libpython (``No module named 'math'``); the shim
+    sets the home and an absolute program name, so PATH plays no part."""
+    folder, md = extracted(fmu)
+    run = run_host(host_command(fmu_host, folder, md, make_case(case_of(fmu), md)), other_python_first())
+    assert_clean_exit(run, f"{fmu} with PATH={OTHER_PYTHON.parent} first")
+    np.testing.assert_array_equal(run.table(), host_runs(case_of(fmu)).table())
+
+
+def test_every_fmu_and_a_user_fmu_in_one_process(fmu_host, extracted, host_runs, tmp_path):
+    """All FMUs (and the fixed user FMU, which imports numpy too) loaded, instantiated and stepped in lockstep
+    in one process under ``env -i``: the first shim starts Python, the others find it in the process; each
+    FMU's bootstrap runs in its own namespace. Each result equals its one-FMU run, which equals fmpy's."""
+    cmd = [str(fmu_host)]
+    for i, fmu in enumerate(ALL_FMUS):
+        folder, md = extracted(fmu)
+        group = host_command(fmu_host, folder, md, make_case(case_of(fmu), md), ("--csv", str(tmp_path / fmu)))
+        cmd += (["--next"] if i else []) + group[1:]
+    run = run_host(cmd, plain_env())
+    assert_clean_exit(run, "all FMUs in one process")
+    for fmu in ALL_FMUS:
+        alone = host_runs(case_of(fmu))
+        together = HostRun(0, (tmp_path / fmu).read_text(), "")
+        np.testing.assert_array_equal(together.table(), alone.table(), err_msg=f"{fmu}: differs in one process")
+
+
+def test_override_variables_choose_the_python(fmu_host, extracted, host_runs):
+    """``COSIM_LIBPYTHON`` (and ``COSIM_PYTHONHOME``) pick the libpython, ahead of the recorded one: here the
+    build's own, so the run is the same; a missing file is a final, logged failure (no other search)."""
+    folder, md = extracted("plant")
+    cmd = host_command(fmu_host, folder, md, make_case("plant-moment-doublets", md))
+    env = plain_env(COSIM_LIBPYTHON=str(libpython_path()), COSIM_PYTHONHOME=sys.base_prefix)
+    run = run_host(cmd, env)
+    assert_clean_exit(run, "COSIM_LIBPYTHON")
+    np.testing.assert_array_equal(run.table(), host_runs("plant-moment-doublets").table())
+    missing = run_host(cmd, plain_env(COSIM_LIBPYTHON="/nonexistent/libpython3.11.so.1.0"))
+    assert missing.returncode == 1 and "fmi2Instantiate failed" in missing.stderr, missing.stderr
+    assert "COSIM_LIBPYTHON /nonexistent/libpython3.11.so.1.0: no such file" in missing.stderr
+    assert "the system's" not in missing.stderr, "an explicit override must not fall back to a search"
+
+
+def test_the_systems_python_runs_the_fmu_when_the_builds_is_gone(fmu_host, extracted, host_runs, tmp_path):
+    """The build interpreter's libpython recorded in selfload.cfg is missing (another machine): the shim takes
+    the system's libpython3.11 (Debian's 3.11.2 here, not the 3.11.7 that built the FMU) with its own standard
+    library, and numpy from the build's site-packages. Same machine code for the model: same results."""
+    if not SYSTEM_LIBPYTHON.is_file():
+        pytest.skip(f"{SYSTEM_LIBPYTHON}: no system libpython on this machine")
+    if SYSTEM_LIBPYTHON.resolve() == libpython_path().resolve():
+        pytest.skip("the system's libpython is the build's")
+    folder, md = extracted("plant")
+    moved = copy_with_config(folder, tmp_path / "plant", libpython="/nonexistent/libpython3.11.so.1.0", home="")
+    run = run_host(host_command(fmu_host, moved, md, make_case("plant-moment-doublets", md)), other_python_first())
+    assert_clean_exit(run, "system libpython")
+    np.testing.assert_allclose(run.table(), host_runs("plant-moment-doublets").table(), rtol=RTOL, atol=0)
+
+
+def test_no_usable_python_fails_instantiate_with_one_message(fmu_host, extracted, tmp_path):
+    """An FMU asking for a Python the machine does not have (3.99): fmi2Instantiate returns NULL after one
+    logged message that names every place searched and what to install; the host exits normally."""
+    folder, md = extracted("eso")
+    moved = copy_with_config(folder, tmp_path / "eso", python="3.99")
+    run = run_host(host_command(fmu_host, moved, md, make_case("eso-constant", md)), plain_env())
+    assert run.returncode == 1, run.stderr
+    assert not [m for m in CRASH_MARKERS if m in run.stderr], run.stderr
+    messages = [line for line in run.stderr.splitlines() if line.startswith("[")]
+    assert len(messages) == 1, run.stderr
+    (message,) = messages
+    for searched in ("in the process: none", "COSIM_LIBPYTHON: not set", "own runtime", "the build's Python",
+                     "the system's libpython3.99.so.1.0", "apt install libpython3.99"):  # fmt: skip
+        assert searched in message, f"{searched!r} not in {message!r}"
+    assert "fmu_host: fmi2Instantiate failed" in run.stderr
+
+
+def test_an_in_process_python_of_another_version_is_refused(fmu_host, extracted):
+    """A host that embeds Python 3.12: the FMU (3.11) must not start a second interpreter or use that one."""
+    other = sorted(Path(sys.base_prefix).parent.glob("3.12*/lib/libpython3.12.so.1.0"))
+    if not other:
+        pytest.skip("no libpython3.12 next to the build interpreter")
+    folder, md = extracted("eso")
+    run = run_host(
+        host_command(fmu_host, folder, md, make_case("eso-constant", md), ("--libpython", str(other[0]))),
+        plain_env(),
+    )
+    assert run.returncode == 1 and "already runs Python 3.12" in run.stderr, run.stderr
+
+
+@pytest.mark.parametrize("fmu", ALL_FMUS)
+def test_version_queries_need_no_python(fmu, fmu_host, extracted):
+    """fmi2GetVersion and fmi2GetTypesPlatform are answered by the shim: no libpython enters the process."""
+    folder, _ = extracted(fmu)
+    run = run_host([str(fmu_host), "--query", str(folder)], plain_env())
+    assert run.returncode == 0, run.stderr
+    assert run.stdout.splitlines() == [
+        "fmi2GetVersion=2.0",
+        "fmi2GetTypesPlatform=default",
+        "libpython in process=no",
+    ]
+
+
 def test_host_that_loads_libpython_itself_gives_the_same_run(fmu_host, extracted, host_runs):
-    """``--libpython``: dlopen(RTLD_GLOBAL) by the host instead of LD_PRELOAD (as a plug-in host would)."""
+    """``--libpython``: dlopen(RTLD_GLOBAL) by the host before the FMU (a host that embeds Python): the shim
+    finds it in the process and uses it as it is."""
     folder, md = extracted("plant")
     cmd = host_command(
         fmu_host, folder, md, make_case("plant-moment-doublets", md), ("--libpython", str(libpython_path()))
     )
-    run = run_host(cmd, foreign_env(preload=False))
+    run = run_host(cmd, plain_env())
     assert_clean_exit(run, "--libpython")
     np.testing.assert_array_equal(run.table(), host_runs("plant-moment-doublets").table())
 
 
-@pytest.mark.parametrize("fmu", ["plant", "controller", "eso", "command"])
+@pytest.mark.parametrize("fmu", ALL_FMUS)
 def test_fmu_state_round_trip_from_c(fmu, fmu_host, extracted):
     """fmi2GetFMUstate at 0.5 s, run to 1 s, fmi2SetFMUstate, rerun; then the same through serialization:
-    the host requires bit-identical outputs (exit 3 otherwise)."""
+    the host requires bit-identical outputs (exit 3 otherwise). The user's FMU declares no FMU-state support
+    (stock pythonfmu), so it is skipped."""
+    if fmu == "user":
+        pytest.skip("the stock user FMU has canGetAndSetFMUstate=false")
     folder, md = extracted(fmu)
     case = make_case(STATE_CASES[fmu], md)
-    run = run_host(host_command(fmu_host, folder, md, case, ("--state-check", str(SAVE_STEP))), foreign_env())
+    run = run_host(host_command(fmu_host, folder, md, case, ("--state-check", str(SAVE_STEP))), plain_env())
     status = run.returncode
     assert status != 3, f"{fmu}: restored FMU state does not reproduce the run:\n{run.stderr[-2000:]}"
     assert_clean_exit(run, f"{fmu} --state-check")
     assert run.stderr.count("identical") == 2, run.stderr
 
 
-@pytest.mark.parametrize("fmu", ["plant", "controller", "eso", "command"])
+@pytest.mark.parametrize("fmu", ALL_FMUS)
 def test_fmu_exits_cleanly_with_a_strict_heap(fmu, fmu_host, extracted, host_runs):
     """Without glibc's per-thread cache every free reaches the shared bins, as in a host with a busy heap: a
     write into freed memory at process exit then aborts (pythonfmu 0.7.0's unload hook did, for the plant)."""
     folder, md = extracted(fmu)
-    env = foreign_env()
-    env["GLIBC_TUNABLES"] = ":".join(
-        filter(None, [os.environ.get("GLIBC_TUNABLES"), "glibc.malloc.tcache_count=0"])
-    )
-    run = run_host(host_command(fmu_host, folder, md, make_case(STATE_CASES[fmu], md)), env)
+    env = plain_env(GLIBC_TUNABLES="glibc.malloc.tcache_count=0")
+    run = run_host(host_command(fmu_host, folder, md, make_case(case_of(fmu), md)), env)
     assert_clean_exit(run, f"{fmu} with glibc.malloc.tcache_count=0")
-    np.testing.assert_array_equal(run.table(), host_runs(STATE_CASES[fmu]).table())
+    np.testing.assert_array_equal(run.table(), host_runs(case_of(fmu)).table())
 
 
-UNLOAD_HOOK = (
-    "_ZN12_GLOBAL__N_115onLibraryUnloadEv"  # pythonfmu 0.7.0: (anonymous namespace)::onLibraryUnload
-)
+UNLOAD_HOOK = "_ZN12_GLOBAL__N_115onLibraryUnloadEv"  # pythonfmu 0.7.0: (anonymous namespace)::onLibraryUnload
 
 
 def fini_array_targets(elf: bytes) -> list[str]:
@@ -452,37 +572,39 @@ def fini_array_targets(elf: bytes) -> list[str]:
     return targets
 
 
-@pytest.mark.parametrize("fmu", ["plant", "controller", "eso", "command"])
+def pythonfmu_binary(folder: Path, md) -> Path:
+    """pythonfmu's own binary in the self-loading layout (behind the shim)."""
+    return folder / "binaries" / "linux64" / "pythonfmu" / f"{md.coSimulation.modelIdentifier}.so"
+
+
+@pytest.mark.parametrize("fmu", ALL_FMUS)
 def test_binary_has_no_unload_hook_that_uses_freed_memory(fmu, extracted):
     """pythonfmu 0.7.0 resets its interpreter's shared_ptr in a .fini_array hook that, since glibc never
     unloads the library (STB_GNU_UNIQUE symbols), runs at exit *after* the shared_ptr's destructor: a use
-    after free (valgrind: "Invalid read ... finalizePythonInterpreter"). The build must neutralise it."""
+    after free (valgrind: "Invalid read ... finalizePythonInterpreter"). The build (and cosim fmu fix) must
+    neutralise it."""
     folder, md = extracted(fmu)
-    binary = folder / "binaries" / "linux64" / f"{md.coSimulation.modelIdentifier}.so"
+    binary = pythonfmu_binary(folder, md)
     targets = fini_array_targets(binary.read_bytes())
     assert targets, f"{binary}: no .fini_array entries found; the ELF reader is wrong"
     assert UNLOAD_HOOK not in targets, (
         f"{fmu}: {binary.name} still runs pythonfmu's onLibraryUnload at exit (use after free); "
-        "fmus/build.py should point that .fini_array entry at _fini"
+        "fmus/elfpatch.py should point that .fini_array entry at _fini"
     )
 
 
-def test_host_without_libpython_cannot_load_the_fmu(fmu_host, extracted):
-    """Why a foreign host needs libpython: the binary leaves the Py_* symbols to the process."""
+def test_pythonfmu_binary_alone_cannot_load_in_a_plain_host(fmu_host, extracted):
+    """Why the shim: pythonfmu's binary, loaded directly, leaves the Py_* symbols to the process."""
     folder, md = extracted("eso")
-    run = run_host(
-        host_command(fmu_host, folder, md, Case("no-libpython", "eso")), foreign_env(preload=False)
-    )
-    status = run.returncode
-    assert status == 1, run.stderr
+    extra = ("--binary", str(pythonfmu_binary(folder, md)))
+    run = run_host(host_command(fmu_host, folder, md, Case("no-shim", "eso"), extra), plain_env())
+    assert run.returncode == 1, run.stderr
     assert re.search(r"undefined symbol: _?Py", run.stderr), run.stderr
 
 
 def documented_recipe() -> str:
     text = DOC.read_text()
-    found = re.search(
-        r"<!-- tested-recipe:begin -->\s*```sh\n(.*?)```\s*<!-- tested-recipe:end -->", text, re.S
-    )
+    found = re.search(r"<!-- tested-recipe:begin -->\s*```sh\n(.*?)```\s*<!-- tested-recipe:end -->", text, re.S)
     assert found, f"{DOC}: no shell block between <!-- tested-recipe:begin --> and <!-- tested-recipe:end -->"
     return found.group(1)
 
@@ -501,9 +623,7 @@ def test_documented_recipe_runs(build_fmu, tmp_path):
         text=True,
         timeout=300,
     )
-    assert done.returncode == 0, (
-        f"documented recipe failed ({done.returncode}):\n{done.stdout}\n{done.stderr}"
-    )
+    assert done.returncode == 0, f"documented recipe failed ({done.returncode}):\n{done.stdout}\n{done.stderr}"
     csv = (tmp_path / "plant.csv").read_text().splitlines()
     assert len(csv) == STEPS + 2 and csv[0].startswith("time,"), csv[:3]
     assert not [m for m in CRASH_MARKERS if m in done.stderr], done.stderr

@@ -3,7 +3,7 @@
 libcosim loads the same ``models.ssp`` unchanged and runs it with its fixed-step algorithm, which is Jacobi: every
 FMU steps from the values exchanged at the start of the step, then outputs are transferred. ``cosim run
 --algorithm jacobi`` on the same file with the same 1 ms step must give the same trajectories: the IFNTSM-ESO
-scenario with the +30 % uncertainty from 5 s, 15 s, every one of the 30 FMU outputs that the 33 connections
+scenario with the +30 % uncertainty from 5 s, 15 s, every one of the 39 FMU outputs that the 42 connections
 read, sample by sample at every step ``t_k = k h`` (libcosim times are integer nanoseconds, ``k * 1e6``).
 
 Tolerance: 1e-6 of each signal's range (the agreement criterion). Measured: at most 6.8e-13 (eso.D_hat_phi), most below
@@ -156,7 +156,7 @@ def test_the_time_grids_are_the_same(libcosim_run, cosim_run):
 def test_every_connected_output_agrees_sample_by_sample(libcosim_run, cosim_run, connections):
     samples, _ = libcosim_run
     outputs = sorted({src for src, _ in connections})
-    assert len(outputs) == 30
+    assert len(outputs) == 39
     report, failures = [], []
     for name in outputs:
         rel, first = _compare(cosim_run[name], samples[name][2])

@@ -21,7 +21,7 @@ from orchestrator import (
 
 pytestmark = pytest.mark.usefixtures("private_tmp")
 
-DISCARD, RAISE, NAN, INF, RAISE_AT_INIT = 1, 2, 3, 4, 5
+RAISE, NAN, INF, RAISE_AT_INIT = 2, 3, 4, 5  # 1 (a pythonfmu discard) ends the run: test_conformance.py
 
 
 def faulty_ssp(tmp_path: Path, fmus, mode: int, t_fault: float = 0.5) -> Path:
@@ -46,10 +46,6 @@ def faulty_ssp(tmp_path: Path, fmus, mode: int, t_fault: float = 0.5) -> Path:
     ("mode", "expected"),
     [
         (
-            DISCARD,
-            r"^faulty: fmi2DoStep returned discard at t=0\.5 s: deliberate discard at t=0\.5 \(100% planned\)$",
-        ),
-        (
             RAISE,
             r"^faulty: fmi2DoStep returned fatal at t=0\.5 s: .*RuntimeError\('deliberate exception at t=0\.5'\)",
         ),
@@ -67,7 +63,7 @@ def test_fault_stops_the_run_with_one_clear_line_and_keeps_results(tmp_path, tes
         assert sim._instances is None  # every instance was terminated and freed
     err = info.value
     assert err.component == "faulty" and "\n" not in str(err)
-    on_disk = read_results(csv)
+    on_disk = read_results(csv, partial=True)  # a failed run's rows: read on request
     # rows 0.0 .. 0.5 were complete before the step from 0.5 failed (or produced the bad value at 0.6)
     np.testing.assert_allclose(on_disk["time"], np.arange(6) * 0.1, atol=1e-12)
     assert np.array_equal(on_disk["faulty.y"], err.results["faulty.y"])
@@ -95,7 +91,6 @@ def test_a_failed_run_does_not_spoil_the_next(tmp_path, test_fmus):
 @pytest.mark.parametrize(
     ("kwargs", "expected"),
     [
-        ({"step": 0.3}, r"step 0\.3 s does not divide the interval \[0, 1\] s \(3\.33333 steps\)"),
         ({"step": 0.0}, r"step 0 s must be > 0"),
         ({"step": -0.1}, r"step -0\.1 s must be > 0"),
         ({"stop_time": 0.0}, r"stop time 0 s must be after start time 0 s"),

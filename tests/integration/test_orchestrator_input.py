@@ -117,12 +117,10 @@ def test_ssv_and_model_description_with_a_doctype_are_refused(tmp_path, test_fmu
 
 def test_unsupported_references(tmp_path, test_fmus):
     text = signal_gain_ssd().replace('source="resources/Gain.fmu"', 'source="../Gain.fmu"')
-    text = text.replace('source="resources/Signal.fmu"', 'source="resources/Signal.fmu" implementation="ModelExchange"')
     with pytest.raises(ValidationError) as info:
         load_ssp(write(tmp_path, text, test_fmus))
     text = _problems(info)
     assert "component 'gain': source '../Gain.fmu' leaves the SSP folder; refused" in text
-    assert "component 'signal': implementation='ModelExchange' is not supported" in text
 
 
 # ------------------------------------------------------------------------------------------- FMUs
@@ -133,15 +131,11 @@ def test_unsupported_references(tmp_path, test_fmus):
     [
         (
             lambda x: x.replace(b'fmiVersion="2.0"', b'fmiVersion="1.0"'),
-            r"Gain\.fmu: FMI 1\.0 FMU; only FMI 2\.0 co-simulation FMUs are supported",
+            r"Gain\.fmu: FMI 1\.0 FMU; only FMI 2\.0 FMUs \(Co-Simulation or Model Exchange\) are supported",
         ),
         (
             lambda x: x.replace(b'fmiVersion="2.0"', b'fmiVersion="3.0"'),
-            r"Gain\.fmu: FMI 3\.0 FMU; only FMI 2\.0 co-simulation FMUs are supported",
-        ),
-        (
-            lambda x: re.sub(rb"<CoSimulation [^>]*/>", b'<ModelExchange modelIdentifier="Gain"/>', x),
-            r"Gain\.fmu: Model Exchange only; only FMI 2\.0 co-simulation FMUs are supported",
+            r"Gain\.fmu: invalid FMI 3\.0 modelDescription\.xml: .*'guid' is not allowed\. \(and \d+ more",
         ),
         (
             lambda x: x.replace(b"<ModelVariables>", b"<ModelVariablez>", 1),
@@ -306,13 +300,15 @@ def test_zip_bomb_is_refused_before_extraction(tmp_path, test_fmus):
         load_ssp(ssp, limits=ArchiveLimits(max_ratio=100, ratio_min_bytes=2**20))
     with pytest.raises(SspError, match=r"would unpack to 1\d\.\d MiB, over the limit of 8\.0 MiB; refused"):
         load_ssp(ssp, limits=ArchiveLimits(max_total_bytes=8 * 2**20))
-    with load_ssp(ssp) as system:  # the default limits let a genuine 16 MiB file through
+    with pytest.raises(SspError, match=r"is compressed 10\d\d times \(limit 1000\)"):
+        load_ssp(ssp)  # the default ratio check covers every entry over 1 MiB: 16 MiB of zeros is ~1030:1
+    with load_ssp(ssp, limits=ArchiveLimits(max_ratio=2000)) as system:  # a raised limit lets it through
         assert (system.root / "resources" / "zeros.bin").stat().st_size == 16 * 2**20
 
 
 def test_errors_name_the_thing_and_never_leak_a_traceback_type(tmp_path, test_fmus):
     # every failure above is a CosimError; a plain ValueError/KeyError here would be a bug
-    text = signal_gain_ssd().replace('name="test" version="1.0"', 'name="test" version="2.0"')
+    text = signal_gain_ssd().replace('name="test" version="1.0"', 'name="test" version="3.0"')
     with pytest.raises(CosimError, match="is not valid against the SSP 1.0 schema"):
         load_ssp(write(tmp_path, text, test_fmus))
 

@@ -91,7 +91,7 @@ def test_a_hung_python_fmu_is_stopped_and_the_run_fails_like_any_fault(tmp_path,
     # fires after the limit, at most one poll (limit/10) plus scheduling later; the run (instantiation and
     # 5 steps) adds ~0.05 s; the bound leaves room for a loaded CI machine
     assert 0.5 <= elapsed < 2.0, elapsed
-    on_disk = read_results(csv)
+    on_disk = read_results(csv, partial=True)
     np.testing.assert_allclose(on_disk["time"], np.arange(6) * 0.1, atol=1e-12)
     assert np.array_equal(on_disk["faulty.y"], err.results["faulty.y"])
     assert _watchdogs_gone()
@@ -157,7 +157,7 @@ def test_cli_step_timeout_on_a_hung_python_fmu(tmp_path, test_fmus, capsys):
         "error: faulty: fmi2DoStep did not return within the step time limit of 0.5 s at t=0.5 s "
         f"(results up to the failure in {out})"
     ]
-    assert len(read_results(out)) == 6
+    assert len(read_results(out, partial=True)) == 6
 
 
 def test_cli_step_timeout_usage_error(tmp_path, capsys):
@@ -188,7 +188,7 @@ def test_an_uninterruptible_fmu_ends_the_process_after_cleaning_up(tmp_path, tes
         f"results up to the failure in {csv}"
     ]
     assert "Traceback" not in proc.stderr
-    r = read_results(csv)  # flushed and complete up to the hung step
+    r = read_results(csv, partial=True)  # flushed and complete up to the hung step
     np.testing.assert_allclose(r["time"], np.arange(6) * 0.1, atol=1e-12)
     assert list(private_tmp.iterdir()) == []  # the unpacked SSP and FMUs are gone although the FMU never returned
     # limit 1 s + one poll (0.1 s) + 2 s grace + interpreter start; the FMU itself would block for an hour
@@ -199,8 +199,9 @@ def test_an_uninterruptible_fmu_ends_the_process_after_cleaning_up(tmp_path, tes
 
 
 def test_a_parameter_the_fmu_itself_rejects_names_the_problem(tmp_path, build_fmu, private_tmp):
-    """The project's FMUs declare no min/max, so the orchestrator cannot range-check their parameters; the
-    controller checks them itself in exitInitializationMode and logs the reason before failing."""
+    """A value inside the declared min/max that the model still refuses (beta = 0: FMI's bounds are inclusive,
+    the surface divides by beta): the controller checks it itself in exitInitializationMode and logs the reason
+    before failing. (Values outside min/max are refused before the run: tests/fmu/test_declared_limits.py.)"""
     from fmus.build import FMUS
 
     folder = tmp_path / "models"
@@ -209,20 +210,19 @@ def test_a_parameter_the_fmu_itself_rejects_names_the_problem(tmp_path, build_fm
         shutil.copy2(build_fmu(name), folder / "resources")
     csv = tmp_path / "bad.csv"
     env = dict(os.environ, PYTHONPATH=str(REPO), TMPDIR=str(private_tmp))
-    argv = ["run", str(folder), "--param", "controller.beta=-1", "--stop-time", "0.01", "-o", str(csv)]
+    argv = ["run", str(folder), "--param", "controller.beta=0", "--stop-time", "0.01", "-o", str(csv)]
     proc = subprocess.run(
         [sys.executable, "-m", "orchestrator", *argv], env=env, cwd=REPO, capture_output=True, text=True, timeout=120
     )
     assert proc.returncode == 1, proc.stderr
     lines = proc.stderr.splitlines()
-    reason = "[controller] controller: invalid parameters: beta = -1.0 must be >= 0 (eq. 12)"
-    error = [line for line in lines if line.startswith("error:")]
-    assert reason in lines and lines.index(reason) < lines.index(error[0]), lines
-    # the FMU's own reason, not pythonfmu's generic "Fatal py exception encountered" line that follows it
-    assert error == [
+    why = "beta = 0 is not allowed: the surface divides by beta (eqs. 11-12)"
+    # the FMU's own reason, not pythonfmu's generic "Fatal py exception encountered" line that follows it; said
+    # once (the console drops the FMU's held message that the error line repeats); no row was written at t0
+    assert lines == [
         "error: controller: fmi2ExitInitializationMode returned fatal at t=0 s: controller: invalid parameters: "
-        f"beta = -1.0 must be >= 0 (eq. 12) (results up to the failure in {csv})"
-    ]
+        f"{why}"
+    ], lines
     assert list(private_tmp.iterdir()) == []
 
 

@@ -8,7 +8,6 @@ these lines; this table is what proves them.
 
 from __future__ import annotations
 
-import re
 import stat
 import zipfile
 from pathlib import Path
@@ -156,19 +155,15 @@ CASES = {
     "fmi-1.0": (
         lambda t, f: _gain_with(t, f, lambda x: x.replace(b'fmiVersion="2.0"', b'fmiVersion="1.0"')),
         ("check",),
-        AT + "component 'gain': resources/Gain.fmu: FMI 1.0 FMU; only FMI 2.0 co-simulation FMUs are supported",
+        AT + "component 'gain': resources/Gain.fmu: FMI 1.0 FMU; only FMI 2.0 FMUs (Co-Simulation or Model Exchange) "
+        "are supported",
     ),
     "fmi-3.0": (
         lambda t, f: _gain_with(t, f, lambda x: x.replace(b'fmiVersion="2.0"', b'fmiVersion="3.0"')),
         ("check",),
-        AT + "component 'gain': resources/Gain.fmu: FMI 3.0 FMU; only FMI 2.0 co-simulation FMUs are supported",
-    ),
-    "model-exchange-only": (
-        lambda t, f: _gain_with(
-            t, f, lambda x: re.sub(rb"<CoSimulation [^>]*/>", b'<ModelExchange modelIdentifier="Gain"/>', x)
-        ),
-        ("check",),
-        AT + "component 'gain': resources/Gain.fmu: Model Exchange only; only FMI 2.0 co-simulation FMUs are supported",
+        AT + "component 'gain': resources/Gain.fmu: invalid FMI 3.0 modelDescription.xml: ERROR (line 2, column 0): "
+        "Element 'fmiModelDescription', attribute 'guid': The attribute 'guid' is not allowed. (and 3 more; "
+        "`fmpy validate` lists them)",  # an FMI 2.0 file relabeled 3.0 is read, and refused, as FMI 3.0
     ),
     "no-binary": (
         lambda t, f: _gain_with(t, f, drop="binaries/linux64"),
@@ -207,12 +202,6 @@ CASES = {
         ("check",),
         AT + "parameter 'gain.k' = -11.0 (from inline binding on 'gain') is below the FMU's declared minimum -10",
     ),
-    "step-does-not-divide": (
-        lambda t, f: write(t, signal_gain_ssd(stop=1.0, step=0.1), f),
-        (*RUN, "--step", "0.3"),
-        "error: step 0.3 s does not divide the interval [0, 1] s (3.33333 steps); choose a step that gives a whole "
-        "number of steps",
-    ),
     "step-zero": (
         lambda t, f: write(t, signal_gain_ssd(), f),
         (*RUN, "--step", "0"),
@@ -223,17 +212,12 @@ CASES = {
         (*RUN, "--start-time", "2"),
         "error: stop time 1 s must be after start time 2 s",
     ),
-    "discard": (
-        lambda t, f: _faulty(t, f, 1),
-        RUN,
-        "error: faulty: fmi2DoStep returned discard at t=0.5 s: deliberate discard at t=0.5 (100% planned) "
-        "(results up to the failure in {csv})",
-    ),
     "exception": (
         lambda t, f: _faulty(t, f, 2),
         RUN,
-        "error: faulty: fmi2DoStep returned fatal at t=0.5 s: Fatal py exception encountered: [doStep] "
-        "PyObject_CallMethod RuntimeError('deliberate exception at t=0.5') (results up to the failure in {csv})",
+        # the FMU's own reason, without pythonfmu's "Fatal py exception encountered: [doStep] ..." wrapper
+        "error: faulty: fmi2DoStep returned fatal at t=0.5 s: RuntimeError('deliberate exception at t=0.5') "
+        "(results up to the failure in {csv})",
     ),
     "nan": (
         lambda t, f: _faulty(t, f, 3),

@@ -55,7 +55,9 @@ DIMENSIONLESS: dict[str, dict[str, str]] = {
         "w_ie": "allocation weight",
         "w_oe": "allocation weight",
         "w_dr": "allocation weight",
+        "zeta_act": "damping ratio of the second-order actuators",
     },
+    "sensors": {},
     "controller": {
         "error_scale": "scaled error units per rad (180/pi: degrees); a ratio of angle units",
         "alpha": "surface gain, scaled error units",

@@ -24,7 +24,7 @@ from orchestrator.testing import FmuHarness, assert_results_close, fmu_harness  
 
 pytestmark = pytest.mark.usefixtures("private_tmp")
 REPO = Path(__file__).resolve().parents[2]
-DISCARD, RAISE, NAN = 1, 2, 3  # cosimtest_faulty modes
+DISCARD, RAISE, NAN, END = 1, 2, 3, 12  # cosimtest_faulty modes
 
 
 def test_constant_force_gives_the_closed_form(test_fmus):
@@ -77,7 +77,7 @@ def test_an_array_input_needs_one_value_per_grid_time(test_fmus):
 def test_table_hold_and_linear(test_fmus):
     table = (np.array([0.25, 0.9, 0.9, 2.0]), np.array([1.0, 2.0, 5.0, 6.0]))  # a jump at 0.9 s
     with FmuHarness(test_fmus["gain"]) as gain:
-        held = gain.simulate(stop_time=2.4, step=0.3, inputs={"u": table}, outputs=["y"])
+        held = gain.simulate(stop_time=2.4, step=0.3, inputs={"u": table}, outputs=["y"], interpolation="hold")
         lin = gain.simulate(stop_time=2.4, step=0.3, inputs={"u": table}, outputs=["y"], interpolation="linear")
     # t = 0, 0.3, 0.6, 0.9 (3 * 0.3 = 0.8999999999999999: the 0.9 s row counts as reached), 1.2, ..., 2.4
     np.testing.assert_array_equal(held["y"], [1.0, 1.0, 1.0, 5.0, 5.0, 5.0, 5.0, 6.0, 6.0])
@@ -148,7 +148,7 @@ def test_outputs_by_name_and_pattern(test_fmus):
     with FmuHarness(test_fmus["gain"]) as gain:
         assert gain.simulate(1.0, 0.5).dtype.names == ("time", "y", "n_out", "positive")
         assert gain.simulate(1.0, 0.5, outputs=["n*", "k"]).dtype.names == ("time", "n", "n_out", "k")
-        with pytest.raises(CosimError, match=r"'z\*' matches no numeric variable"):
+        with pytest.raises(CosimError, match=r"'z\*' matches no numeric or String variable"):
             gain.simulate(1.0, 0.5, outputs=["z*"])
 
 
@@ -238,7 +238,7 @@ def test_a_state_the_fmu_cannot_restore_is_a_clear_error(test_fmus):
 
 def test_cleanup_when_an_assertion_fails_inside_the_block(test_fmus, private_tmp):
     with pytest.raises(AssertionError, match="deliberate") as info:
-        with FmuHarness(test_fmus["faulty"], params={"mode": DISCARD, "t_fault": 0.2}) as fmu:
+        with FmuHarness(test_fmus["faulty"], params={"mode": RAISE, "t_fault": 0.2}) as fmu:
             with pytest.raises(SimulationError):
                 fmu.simulate(1.0, 0.1)
             assert list(private_tmp.iterdir())  # the FMU is unpacked there while the harness is open
@@ -246,7 +246,7 @@ def test_cleanup_when_an_assertion_fails_inside_the_block(test_fmus, private_tmp
     assert fmu.closed and fmu.instance is None
     assert not list(private_tmp.iterdir())  # removed (private_tmp checks again at teardown)
     notes = getattr(info.value, "__notes__", [])  # the FMU's log, for the test report
-    assert any("FMU log of Faulty" in n and "deliberate discard" in n for n in notes), notes
+    assert any("FMU log of Faulty" in n and "deliberate exception" in n for n in notes), notes
 
 
 def test_construction_errors_leave_nothing_behind(test_fmus, tmp_path):
@@ -258,6 +258,7 @@ def test_construction_errors_leave_nothing_behind(test_fmus, tmp_path):
 
 
 def test_discard_names_call_time_and_message_and_keeps_the_rows(test_fmus):
+    # pythonfmu answers fmi2Terminated = true for every discard, but the FMU logged an fmi2Error for it: a failure
     with FmuHarness(test_fmus["faulty"], params={"mode": DISCARD, "t_fault": 0.5}) as fmu:
         with pytest.raises(SimulationError) as info:
             fmu.simulate(1.0, 0.1, inputs={"u": 1.0})
@@ -267,6 +268,17 @@ def test_discard_names_call_time_and_message_and_keeps_the_rows(test_fmus):
         assert "deliberate discard at t=0.5" in str(err) and "deliberate discard" in fmu.log_text()
         assert len(err.results) == 6  # rows 0 .. 0.5 s (y is 0 before the first step, then u + t)
         np.testing.assert_allclose(err.results["y"][1:], 1.0 + err.results["time"][1:], rtol=1e-15)
+
+
+def test_discard_with_fmi2terminated_ends_the_run_and_keeps_the_rows(test_fmus):
+    # do_step returned False with no error logged: pythonfmu answers fmi2GetBooleanStatus(fmi2Terminated) true,
+    # FMI 2.0's way for an FMU to end the simulation, so the run ends cleanly at its fmi2LastSuccessfulTime
+    with FmuHarness(test_fmus["faulty"], params={"mode": END, "t_fault": 0.5}) as fmu:
+        res = fmu.simulate(1.0, 0.1, inputs={"u": 1.0})
+        assert fmu.ended.component == "Faulty" and fmu.ended.time == pytest.approx(0.5, abs=1e-12)
+        assert "end of the test signal" in fmu.log_text()
+    assert len(res) == 6  # rows 0 .. 0.5 s (y is 0 before the first step, then u + t)
+    np.testing.assert_allclose(res["y"][1:], 1.0 + res["time"][1:], rtol=1e-15)
 
 
 def test_fatal_instance_is_abandoned_and_the_next_run_gets_a_fresh_one(test_fmus):

@@ -57,6 +57,8 @@ def build_here(name: str, dest: Path) -> Path:
         lib.mkdir()
         (lib / "__init__.py").write_text("")
         shutil.copy2(REPO / "fmus" / "fmi_support.py", lib / "fmi_support.py")
+        if (REPO / "fmus" / "slave_common.py").is_file():  # fmi_support's FMI-free half, imported relatively
+            shutil.copy2(REPO / "fmus" / "slave_common.py", lib / "slave_common.py")
         script = stage / f"cosimtest_{name}.py"
         shutil.copy2(SOURCES / script.name, script)
         fmu = builder.build_script(script, stage / "out", [lib])
@@ -92,6 +94,23 @@ def build_test_fmus(dest: Path, names=tuple(TEST_FMUS), jobs: int = 3) -> dict[s
     if failures:
         raise RuntimeError("test FMU build failed:\n" + "\n".join(failures))
     return {n: dest / f"{TEST_FMUS[n]}.fmu" for n in names}
+
+
+#: users' own pythonfmu slave scripts (built with stock pythonfmu, as a user would) -> model identifier
+USER_FMUS = {"user_pid": "UserPid"}
+
+
+def build_stock_fmu(name: str, dest: Path) -> Path:
+    """Build the user-style slave ``fmus/<name>.py`` with stock pythonfmu's own command line (``pythonfmu
+    build``), nothing of this project's builder: the FMU has every flaw a user's FMU has. In a child process."""
+    dest = Path(dest)
+    dest.mkdir(parents=True, exist_ok=True)
+    cmd = [sys.executable, "-m", "pythonfmu", "build", "-f", str(SOURCES / f"{name}.py"), "-d", str(dest)]
+    done = subprocess.run(cmd, cwd=dest, capture_output=True, text=True)
+    fmu = dest / f"{USER_FMUS[name]}.fmu"
+    if done.returncode != 0 or not fmu.is_file():
+        raise RuntimeError(f"pythonfmu build of {name} failed:\n{done.stdout}\n{done.stderr}")
+    return fmu
 
 
 if __name__ == "__main__":

@@ -1,6 +1,8 @@
 """Fixtures shared by the orchestrator's integration and CLI tests (imported by their modules/conftest).
 
 ``test_fmus`` builds the test FMUs once per session (each in its own process, see ``buildkit``);
+``stock_user_fmu`` builds a user's own PID FMU with stock pythonfmu, ``fixed_user_fmu`` is it after
+``cosim fmu fix``;
 ``private_tmp`` sends the orchestrator's temporary directories to a private folder and asserts that the test
 left nothing in it.
 """
@@ -24,6 +26,25 @@ def test_fmus(tmp_path_factory) -> dict[str, Path]:
     if "fmus" not in _BUILT:
         _BUILT["fmus"] = buildkit.build_test_fmus(tmp_path_factory.mktemp("cosim_test_fmus"))
     return _BUILT["fmus"]
+
+
+@pytest.fixture(scope="session")
+def stock_user_fmu(tmp_path_factory) -> Path:
+    """A user's own PID FMU as stock pythonfmu builds it (``fmus/user_pid.py``; not fixed, never modified)."""
+    if "user" not in _BUILT:
+        _BUILT["user"] = {"pid": buildkit.build_stock_fmu("user_pid", tmp_path_factory.mktemp("stock_user_fmu"))}
+    return _BUILT["user"]["pid"]
+
+
+@pytest.fixture(scope="session")
+def fixed_user_fmu(stock_user_fmu, tmp_path_factory) -> Path:
+    """The stock user FMU after ``cosim fmu fix`` (``fmus.fix.fix_fmu``), written to a new file."""
+    from fmus.fix import fix_fmu
+
+    if "pid" not in _BUILT.setdefault("fixed", {}):
+        out = tmp_path_factory.mktemp("fixed_user_fmu") / stock_user_fmu.name
+        _BUILT["fixed"]["pid"] = fix_fmu(stock_user_fmu, out).path
+    return _BUILT["fixed"]["pid"]
 
 
 @pytest.fixture

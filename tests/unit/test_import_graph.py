@@ -31,7 +31,8 @@ import tomllib
 
 REPO = Path(__file__).resolve().parents[2]
 PACKAGES = ("orchestrator", "fmus", "studies", "campaigns", "benchmarks")
-SHARED_CORES = ("fmus.kinematics",)  # FMI-free modules bundled into every FMU that uses them
+FMI_BINDINGS = ("fmus.fmi_support", "fmus.fmi3_support")  # what a slave may import besides its core
+SHARED_CORES = ("fmus.kinematics", "fmus.slave_common")  # FMI-free modules bundled into every FMU that uses them
 FMI_PACKAGES = ("pythonfmu", "fmpy", "libcosimpy", "orchestrator")
 PUBLIC_ORCHESTRATOR = ("orchestrator", "orchestrator.testing", "orchestrator.cli", "orchestrator.cli.types")
 STDLIB = frozenset(sys.stdlib_module_names)
@@ -115,7 +116,9 @@ def bundle_names() -> dict[str, str]:
     imports its core and ``fmi_support`` under the unique package name the builder stages them in."""
     from fmus.build import FMUS
 
-    return {spec.package: f"fmus.{spec.folder}" for spec in FMUS.values()}
+    names = {spec.package: f"fmus.{spec.folder}" for spec in FMUS.values()}
+    names.update({f"{spec.package}_fmi3": f"fmus.{spec.folder}" for spec in FMUS.values()})  # fmus.build3
+    return names
 
 
 def unbundled(target: str, bundles: Mapping[str, str]) -> str:
@@ -123,6 +126,8 @@ def unbundled(target: str, bundles: Mapping[str, str]) -> str:
     top, _, rest = target.partition(".")
     if top not in bundles:
         return target
+    if rest.split(".")[0] == "fmi_support" and top.endswith("_fmi3"):  # fmus.build3 stages fmi3_support so
+        return "fmus.fmi3_support" + rest[len("fmi_support") :]
     if rest.split(".")[0] in ("fmi_support",):
         return f"fmus.{rest}"
     return f"{bundles[top]}.{rest}" if rest else bundles[top]
@@ -144,12 +149,12 @@ def core_violations(edges: Iterable[Import], bundles: Mapping[str, str] | None =
         if len(parts) < 3 or parts[0] != "fmus":
             continue
         own = ".".join(parts[:2])
-        is_slave = parts[2] == "slave"
+        is_slave = parts[2] in ("slave", "slave3")  # the FMI 2.0 and FMI 3.0 slave scripts
         allowed = (
             top in STDLIB
             or top == "numpy"
             or within(e.target, (own, *SHARED_CORES))
-            or (is_slave and (top == "pythonfmu" or e.target == "fmus.fmi_support"))
+            or (is_slave and (top in ("pythonfmu", "pythonfmu3") or e.target in FMI_BINDINGS))
         )
         if not allowed:
             out.append(f"{e.source}:{e.line} imports {e.target}")

@@ -45,7 +45,8 @@ def test_every_row_is_written_whatever_the_block_boundary(tmp_path):
         np.testing.assert_array_equal(back["c1"], rows[:, 2])
 
 
-def test_rows_are_on_disk_once_a_block_is_full(tmp_path):
+def test_rows_are_on_disk_once_a_block_is_full(tmp_path, monkeypatch):
+    monkeypatch.setattr(results._Ticker, "watch", lambda writer: None)  # no 0.4 s timer write in the middle
     path = tmp_path / "r.csv"
     w = ResultWriter(["x"], ["Real"], 0, path, keep=False, flush_every=4)
     for k in range(9):

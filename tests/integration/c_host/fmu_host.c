@@ -11,10 +11,15 @@
  *         -o fmu_host fmu_host.c -ldl
  *
  * Usage: fmu_host [options] FMU_DIR      (fmu_host --help lists the options)
+ *        fmu_host [options] FMU_DIR --next [options] FMU_DIR ...
+ *                                       several FMUs in one process, each with its --csv, stepped in lockstep
  *
- * Output: CSV on stdout, header "time,<vr>,<vr>,...", one row after initialization (time = start) and one after
- * every step, values printed with 17 significant digits (they parse back to the same double). FMU log messages
- * go to stderr.
+ * It loads the FMU's binary with dlopen(RTLD_NOW | RTLD_LOCAL), as the FMI standard's compliance checker does: a
+ * library the FMU loads as a dependency is not in the global scope.
+ *
+ * Output: CSV on stdout (or --csv FILE), header "time,<vr>,<vr>,...", one row after initialization (time =
+ * start) and one after every step, values printed with 17 significant digits (they parse back to the same
+ * double). FMU log messages go to stderr.
  *
  * Exit status: 0 success; 1 a load failure or an FMI call returned fmi2Discard, fmi2Error or fmi2Fatal; 2 usage
  * error; 3 --state-check found a restored run that differs from the original one.
@@ -33,6 +38,10 @@
 
 #include "fmi2FunctionTypes.h"
 
+#ifndef RTLD_DEFAULT /* glibc defines it for _GNU_SOURCE only before POSIX.1-2024 */
+#define RTLD_DEFAULT ((void *)0)
+#endif
+
 #define MAX_VARS 256
 #define MAX_BREAKS 64
 
@@ -45,9 +54,10 @@ typedef struct {
 } Input;
 
 typedef struct {
-    const char *fmu_dir, *binary, *resources, *name, *guid, *libpython;
+    const char *fmu_dir, *binary, *resources, *name, *guid, *libpython, *csv;
     double h, t0;
     long steps, state_check;
+    int query;
     int nparam, ninput, noutput;
     fmi2ValueReference param_vr[MAX_VARS], output_vr[MAX_VARS];
     double param_value[MAX_VARS];
@@ -72,6 +82,10 @@ typedef struct {
     fmi2SerializedFMUstateSizeTYPE *serialized_size;
     fmi2SerializeFMUstateTYPE *serialize;
     fmi2DeSerializeFMUstateTYPE *deserialize;
+    fmi2GetVersionTYPE *get_version;
+    fmi2GetTypesPlatformTYPE *get_types_platform;
+    fmi2Status worst; /* worst status seen so far; anything worse than fmi2Warning stops the run */
+    FILE *out;        /* where the CSV goes */
 } Fmu;
 
 static const char *status_name(fmi2Status s)
@@ -110,9 +124,14 @@ static void usage(FILE *out)
           "  --input VR=V1@T1,V2@T2,...\n"
           "                         piecewise-constant input: Vi from time Ti on, 0 before T1 (repeatable)\n"
           "  --output VR[,VR...]    Real value references to print (repeatable)\n"
-          "  --libpython PATH       dlopen this library with RTLD_GLOBAL before the FMU (instead of LD_PRELOAD)\n"
+          "  --libpython PATH       dlopen this library with RTLD_GLOBAL before the FMU (as a host that embeds\n"
+          "                         Python would; the FMU's shim then uses that Python)\n"
+          "  --csv FILE             write the CSV to FILE instead of stdout (required for each FMU with --next)\n"
+          "  --query                print fmi2GetVersion, fmi2GetTypesPlatform and whether a libpython is in the\n"
+          "                         process, without instantiating (--guid, --step, --steps not needed)\n"
           "  --state-check K        after step K save the FMU state, finish, restore it (directly, then through\n"
-          "                         serialization), rerun and require bit-identical outputs (exit 3 if not)\n",
+          "                         serialization), rerun and require bit-identical outputs (exit 3 if not)\n"
+          "  --next                 what follows is the next FMU of the same process: options, then its FMU_DIR\n",
           out);
 }
 
@@ -206,7 +225,8 @@ static int parse_outputs(const char *arg, Options *o)
 
 static int parse_args(int argc, char **argv, Options *o)
 {
-    enum { GUID = 1, STEP, STEPS, START, NAME, BINARY, RESOURCES, PARAM, INPUT, OUTPUT, LIBPYTHON, STATE, HELP };
+    enum { GUID = 1, STEP, STEPS, START, NAME, BINARY, RESOURCES, PARAM, INPUT, OUTPUT, LIBPYTHON, STATE, CSV, QUERY,
+           HELP };
     static const struct option longopts[] = {
         {"guid", required_argument, 0, GUID},         {"step", required_argument, 0, STEP},
         {"steps", required_argument, 0, STEPS},       {"start", required_argument, 0, START},
@@ -214,6 +234,7 @@ static int parse_args(int argc, char **argv, Options *o)
         {"resources", required_argument, 0, RESOURCES}, {"param", required_argument, 0, PARAM},
         {"input", required_argument, 0, INPUT},       {"output", required_argument, 0, OUTPUT},
         {"libpython", required_argument, 0, LIBPYTHON}, {"state-check", required_argument, 0, STATE},
+        {"csv", required_argument, 0, CSV},           {"query", no_argument, 0, QUERY},
         {"help", no_argument, 0, HELP},               {0, 0, 0, 0}};
     int opt;
     double d;
@@ -221,6 +242,7 @@ static int parse_args(int argc, char **argv, Options *o)
     o->name = "instance";
     o->steps = -1;
     o->state_check = -1;
+    optind = 0; /* glibc: start over (parse_args runs once per FMU) */
     while ((opt = getopt_long(argc, argv, "", longopts, NULL)) != -1) {
         switch (opt) {
         case GUID: o->guid = optarg; break;
@@ -228,6 +250,8 @@ static int parse_args(int argc, char **argv, Options *o)
         case BINARY: o->binary = optarg; break;
         case RESOURCES: o->resources = optarg; break;
         case LIBPYTHON: o->libpython = optarg; break;
+        case CSV: o->csv = optarg; break;
+        case QUERY: o->query = 1; break;
         case STEP:
             if (!parse_double(optarg, &o->h) || !(o->h > 0))
                 return fail_usage("--step needs a positive number", optarg);
@@ -263,6 +287,8 @@ static int parse_args(int argc, char **argv, Options *o)
     if (optind != argc - 1)
         return fail_usage("expected exactly one FMU_DIR", optind < argc ? argv[optind] : "");
     o->fmu_dir = argv[optind];
+    if (o->query)
+        return 0;
     if (!o->guid || o->h <= 0 || o->steps < 0)
         return fail_usage("--guid, --step and --steps are required", "");
     if (o->state_check > o->steps)
@@ -327,7 +353,8 @@ static int load_fmu(Fmu *f, const char *path, const char *libpython)
 {
     int missing = 0;
     memset(f, 0, sizeof *f);
-    /* The pythonfmu binary leaves the Py_* symbols to the process: they must be global before it loads. */
+    f->out = stdout;
+    /* A host that embeds Python itself: its libpython is global before the FMU loads. */
     if (libpython && !dlopen(libpython, RTLD_NOW | RTLD_GLOBAL)) {
         fprintf(stderr, "fmu_host: cannot load %s: %s\n", libpython, dlerror());
         return 0;
@@ -351,16 +378,15 @@ static int load_fmu(Fmu *f, const char *path, const char *libpython)
     f->serialized_size = (fmi2SerializedFMUstateSizeTYPE *)symbol(f, "fmi2SerializedFMUstateSize", &missing);
     f->serialize = (fmi2SerializeFMUstateTYPE *)symbol(f, "fmi2SerializeFMUstate", &missing);
     f->deserialize = (fmi2DeSerializeFMUstateTYPE *)symbol(f, "fmi2DeSerializeFMUstate", &missing);
+    f->get_version = (fmi2GetVersionTYPE *)symbol(f, "fmi2GetVersion", &missing);
+    f->get_types_platform = (fmi2GetTypesPlatformTYPE *)symbol(f, "fmi2GetTypesPlatform", &missing);
     return !missing;
 }
 
-/* Worst status seen so far; anything worse than fmi2Warning stops the run. */
-static fmi2Status worst = fmi2OK;
-
-static int ok(fmi2Status s, const char *call, double t)
+static int ok(Fmu *f, fmi2Status s, const char *call, double t)
 {
-    if (s > worst)
-        worst = s;
+    if (s > f->worst)
+        f->worst = s;
     if (s > fmi2Warning) {
         fprintf(stderr, "fmu_host: %s returned %s at t = %.17g s\n", call, status_name(s), t);
         return 0;
@@ -368,7 +394,7 @@ static int ok(fmi2Status s, const char *call, double t)
     return 1;
 }
 
-static int set_inputs(const Fmu *f, const Options *o, double t)
+static int set_inputs(Fmu *f, const Options *o, double t)
 {
     fmi2ValueReference vr[MAX_VARS];
     double v[MAX_VARS];
@@ -378,32 +404,32 @@ static int set_inputs(const Fmu *f, const Options *o, double t)
         vr[i] = o->input[i].vr;
         v[i] = input_value(&o->input[i], t);
     }
-    return ok(f->set_real(f->c, vr, (size_t)o->ninput, v), "fmi2SetReal (inputs)", t);
+    return ok(f, f->set_real(f->c, vr, (size_t)o->ninput, v), "fmi2SetReal (inputs)", t);
 }
 
-static void print_row(double t, const double *y, int n)
+static void print_row(FILE *out, double t, const double *y, int n)
 {
-    printf("%.17g", t);
+    fprintf(out, "%.17g", t);
     for (int i = 0; i < n; i++)
-        printf(",%.17g", y[i]);
-    putchar('\n');
+        fprintf(out, ",%.17g", y[i]);
+    fputc('\n', out);
 }
 
 /* Steps k = from .. to-1 (time t0 + k*h on the integer counter); outputs after each step go to rows (if not NULL)
  * and to stdout (if print). */
-static int run_steps(const Fmu *f, const Options *o, long from, long to, double *rows, int print)
+static int run_steps(Fmu *f, const Options *o, long from, long to, double *rows, int print)
 {
     double y[MAX_VARS];
     for (long k = from; k < to; k++) {
         double t = o->t0 + (double)k * o->h, t_next = o->t0 + (double)(k + 1) * o->h;
-        if (!set_inputs(f, o, t) || !ok(f->do_step(f->c, t, t_next - t, fmi2True), "fmi2DoStep", t))
+        if (!set_inputs(f, o, t) || !ok(f, f->do_step(f->c, t, t_next - t, fmi2True), "fmi2DoStep", t))
             return 0;
-        if (o->noutput && !ok(f->get_real(f->c, o->output_vr, (size_t)o->noutput, y), "fmi2GetReal", t_next))
+        if (o->noutput && !ok(f, f->get_real(f->c, o->output_vr, (size_t)o->noutput, y), "fmi2GetReal", t_next))
             return 0;
         if (rows)
             memcpy(rows + (size_t)(k - from) * (size_t)o->noutput, y, sizeof(double) * (size_t)o->noutput);
         if (print)
-            print_row(t_next, y, o->noutput);
+            print_row(f->out, t_next, y, o->noutput);
     }
     return 1;
 }
@@ -425,7 +451,7 @@ static int same_rows(const double *a, const double *b, const Options *o, const c
 }
 
 /* Returns 0 ok, 1 FMI failure, 3 mismatch. Called after step K with the original run printed up to K. */
-static int state_check(const Fmu *f, const Options *o)
+static int state_check(Fmu *f, const Options *o)
 {
     long k = o->state_check, n = o->steps - k;
     double t = o->t0 + (double)k * o->h;
@@ -435,23 +461,23 @@ static int state_check(const Fmu *f, const Options *o)
     fmi2Byte *bytes = NULL;
     int rc = 1;
 
-    if (!ok(f->get_state(f->c, &state), "fmi2GetFMUstate", t) || !run_steps(f, o, k, o->steps, first, 1))
+    if (!ok(f, f->get_state(f->c, &state), "fmi2GetFMUstate", t) || !run_steps(f, o, k, o->steps, first, 1))
         goto done;
-    if (!ok(f->set_state(f->c, state), "fmi2SetFMUstate", t) || !run_steps(f, o, k, o->steps, again, 0))
+    if (!ok(f, f->set_state(f->c, state), "fmi2SetFMUstate", t) || !run_steps(f, o, k, o->steps, again, 0))
         goto done;
     if (!same_rows(first, again, o, "get/set")) {
         rc = 3;
         goto done;
     }
-    if (!ok(f->serialized_size(f->c, state, &size), "fmi2SerializedFMUstateSize", t))
+    if (!ok(f, f->serialized_size(f->c, state, &size), "fmi2SerializedFMUstateSize", t))
         goto done;
     bytes = malloc(size ? size : 1);
-    if (!ok(f->serialize(f->c, state, bytes, size), "fmi2SerializeFMUstate", t) ||
-        !ok(f->free_state(f->c, &state), "fmi2FreeFMUstate", t))
+    if (!ok(f, f->serialize(f->c, state, bytes, size), "fmi2SerializeFMUstate", t) ||
+        !ok(f, f->free_state(f->c, &state), "fmi2FreeFMUstate", t))
         goto done;
     state = NULL;
-    if (!ok(f->deserialize(f->c, bytes, size, &state), "fmi2DeSerializeFMUstate", t) ||
-        !ok(f->set_state(f->c, state), "fmi2SetFMUstate (deserialized)", t) ||
+    if (!ok(f, f->deserialize(f->c, bytes, size, &state), "fmi2DeSerializeFMUstate", t) ||
+        !ok(f, f->set_state(f->c, state), "fmi2SetFMUstate (deserialized)", t) ||
         !run_steps(f, o, k, o->steps, again, 0))
         goto done;
     rc = same_rows(first, again, o, "serialized, freed, deserialized") ? 0 : 3;
@@ -465,8 +491,8 @@ done:
     return rc;
 }
 
-/* Instantiate, initialize, step, terminate: returns the exit status (the instance is freed by the caller). */
-static int simulate(Fmu *f, const Options *o, const char *uri)
+/* Instantiate and initialize; print the header and the row at t0. 0 on success, else the exit status. */
+static int start(Fmu *f, const Options *o, const char *uri)
 {
     /* static: FMI 2.0 lets the FMU keep the pointer for the instance's whole life */
     static fmi2CallbackFunctions cb = {logger, calloc, free, NULL, NULL};
@@ -475,24 +501,37 @@ static int simulate(Fmu *f, const Options *o, const char *uri)
     f->c = f->instantiate(o->name, fmi2CoSimulation, o->guid, uri, &cb, fmi2False, fmi2True);
     if (!f->c) {
         fprintf(stderr, "fmu_host: fmi2Instantiate failed (resource URI %s)\n", uri);
-        worst = fmi2Fatal;
+        f->worst = fmi2Fatal;
         return 1;
     }
-    if (o->nparam && !ok(f->set_real(f->c, o->param_vr, (size_t)o->nparam, o->param_value), "fmi2SetReal (params)", o->t0))
+    if (o->nparam && !ok(f, f->set_real(f->c, o->param_vr, (size_t)o->nparam, o->param_value), "fmi2SetReal (params)", o->t0))
         return 1;
-    if (!ok(f->setup_experiment(f->c, fmi2False, 0.0, o->t0, fmi2True, t_stop), "fmi2SetupExperiment", o->t0) ||
-        !ok(f->enter_initialization(f->c), "fmi2EnterInitializationMode", o->t0) || !set_inputs(f, o, o->t0) ||
-        !ok(f->exit_initialization(f->c), "fmi2ExitInitializationMode", o->t0))
+    if (!ok(f, f->setup_experiment(f->c, fmi2False, 0.0, o->t0, fmi2True, t_stop), "fmi2SetupExperiment", o->t0) ||
+        !ok(f, f->enter_initialization(f->c), "fmi2EnterInitializationMode", o->t0) || !set_inputs(f, o, o->t0) ||
+        !ok(f, f->exit_initialization(f->c), "fmi2ExitInitializationMode", o->t0))
         return 1;
-    if (o->noutput && !ok(f->get_real(f->c, o->output_vr, (size_t)o->noutput, y), "fmi2GetReal", o->t0))
+    if (o->noutput && !ok(f, f->get_real(f->c, o->output_vr, (size_t)o->noutput, y), "fmi2GetReal", o->t0))
         return 1;
-    printf("time");
+    fprintf(f->out, "time");
     for (int i = 0; i < o->noutput; i++)
-        printf(",%u", o->output_vr[i]);
-    putchar('\n');
-    print_row(o->t0, y, o->noutput);
+        fprintf(f->out, ",%u", o->output_vr[i]);
+    fputc('\n', f->out);
+    print_row(f->out, o->t0, y, o->noutput);
+    return 0;
+}
+
+static int finish(Fmu *f, const Options *o)
+{
+    return ok(f, f->terminate(f->c), "fmi2Terminate", o->t0 + (double)o->steps * o->h) ? 0 : 1;
+}
+
+/* Instantiate, initialize, step, terminate: returns the exit status (the instance is freed by the caller). */
+static int simulate(Fmu *f, const Options *o, const char *uri)
+{
+    int rc = start(f, o, uri);
+    if (rc)
+        return rc;
     if (o->state_check >= 0) {
-        int rc;
         if (!run_steps(f, o, 0, o->state_check, NULL, 1))
             return 1;
         if ((rc = state_check(f, o)) != 0)
@@ -500,44 +539,138 @@ static int simulate(Fmu *f, const Options *o, const char *uri)
     } else if (!run_steps(f, o, 0, o->steps, NULL, 1)) {
         return 1;
     }
-    return ok(f->terminate(f->c), "fmi2Terminate", t_stop) ? 0 : 1;
+    return finish(f, o);
 }
 
-int main(int argc, char **argv)
+/* --query: what the binary answers before any instance exists, and whether that needed Python. */
+static int query(Fmu *f)
 {
+    printf("fmi2GetVersion=%s\n", f->get_version());
+    printf("fmi2GetTypesPlatform=%s\n", f->get_types_platform());
+    printf("libpython in process=%s\n", dlsym(RTLD_DEFAULT, "Py_IsInitialized") ? "yes" : "no");
+    return 0;
+}
+
+/* One FMU of the process: its options, binary, resource URI and loaded library. */
+typedef struct {
     Options o;
     Fmu f;
-    char *binary, *uri, res[PATH_MAX];
-    int rc = parse_args(argc, argv, &o);
-    if (rc)
-        return rc;
-    setvbuf(stdout, NULL, _IOLBF, 0); /* rows reach the reader as they are computed */
-    binary = o.binary ? strdup(o.binary) : find_binary(o.fmu_dir);
-    if (!binary) {
-        fprintf(stderr, "fmu_host: no single .so in %s/binaries/linux64; pass --binary\n", o.fmu_dir);
+    char *binary, *uri;
+    int loaded;
+} Run;
+
+static int prepare(Run *r)
+{
+    char res[PATH_MAX];
+    const Options *o = &r->o;
+    r->binary = o->binary ? strdup(o->binary) : find_binary(o->fmu_dir);
+    if (!r->binary) {
+        fprintf(stderr, "fmu_host: no single .so in %s/binaries/linux64; pass --binary\n", o->fmu_dir);
         return 1;
     }
-    snprintf(res, sizeof res, "%s/resources", o.fmu_dir);
-    uri = resource_uri(o.resources ? o.resources : res);
-    if (!uri) {
-        fprintf(stderr, "fmu_host: resources folder %s not found\n", o.resources ? o.resources : res);
-        free(binary);
+    snprintf(res, sizeof res, "%s/resources", o->fmu_dir);
+    r->uri = resource_uri(o->resources ? o->resources : res);
+    if (!r->uri) {
+        fprintf(stderr, "fmu_host: resources folder %s not found\n", o->resources ? o->resources : res);
         return 1;
     }
-    if (!load_fmu(&f, binary, o.libpython)) {
-        rc = 1;
-    } else {
-        rc = simulate(&f, &o, uri);
-        /* after fmi2Fatal the instance must not be touched again (FMI 2.0, 2.1.3) */
-        if (f.c && worst != fmi2Fatal)
-            f.free_instance(f.c);
-        if (dlclose(f.lib) != 0) {
+    if (!(r->loaded = load_fmu(&r->f, r->binary, o->libpython)))
+        return 1;
+    if (o->csv && !(r->f.out = fopen(o->csv, "w"))) {
+        fprintf(stderr, "fmu_host: cannot write %s\n", o->csv);
+        return 1;
+    }
+    return 0;
+}
+
+/* Free the instance (not after fmi2Fatal: FMI 2.0, 2.1.3), close the CSV, dlclose. Returns rc or a new failure. */
+static int release(Run *r, int rc)
+{
+    if (r->loaded) {
+        if (r->f.c && r->f.worst != fmi2Fatal)
+            r->f.free_instance(r->f.c);
+        if (r->f.out && r->f.out != stdout)
+            fclose(r->f.out);
+        if (dlclose(r->f.lib) != 0) {
             fprintf(stderr, "fmu_host: dlclose failed: %s\n", dlerror());
             rc = rc ? rc : 1;
         }
     }
+    free(r->binary);
+    free(r->uri);
+    return rc;
+}
+
+/* Several FMUs in one process: all loaded, then all started, stepped in lockstep (FMU by FMU within a step), and
+ * terminated; no data flows between them. The first failure stops the run. */
+static int simulate_all(Run *runs, int n)
+{
+    long longest = 0;
+    for (int i = 0; i < n; i++) {
+        int rc = start(&runs[i].f, &runs[i].o, runs[i].uri);
+        if (rc)
+            return rc;
+        longest = runs[i].o.steps > longest ? runs[i].o.steps : longest;
+    }
+    for (long k = 0; k < longest; k++)
+        for (int i = 0; i < n; i++)
+            if (k < runs[i].o.steps && !run_steps(&runs[i].f, &runs[i].o, k, k + 1, NULL, 1))
+                return 1;
+    for (int i = 0; i < n; i++)
+        if (finish(&runs[i].f, &runs[i].o))
+            return 1;
+    return 0;
+}
+
+#define MAX_FMUS 16
+
+/* Split argv at "--next" into one argument vector per FMU (each starting with the program name). */
+static int split_groups(int argc, char **argv, char **groups[MAX_FMUS], int counts[MAX_FMUS])
+{
+    int n = 0;
+    for (int i = 1; i <= argc; i++) {
+        if (i == argc || strcmp(argv[i], "--next") == 0) {
+            if (n == MAX_FMUS)
+                return -1;
+            n++;
+            continue;
+        }
+        if (!groups[n]) {
+            groups[n] = calloc((size_t)argc + 1, sizeof(char *));
+            groups[n][counts[n]++] = argv[0];
+        }
+        groups[n][counts[n]++] = argv[i];
+    }
+    return n;
+}
+
+int main(int argc, char **argv)
+{
+    char **groups[MAX_FMUS] = {0};
+    int counts[MAX_FMUS] = {0}, n = split_groups(argc, argv, groups, counts), rc = 0;
+    Run *runs = calloc(MAX_FMUS, sizeof(Run));
+    if (n < 0)
+        return fail_usage("too many FMUs (--next)", "");
+    for (int i = 0; i < n && !rc; i++) {
+        char *empty[] = {argv[0], NULL};
+        rc = groups[i] ? parse_args(counts[i], groups[i], &runs[i].o) : parse_args(1, empty, &runs[i].o);
+        if (!rc && n > 1 && (!runs[i].o.csv || runs[i].o.state_check >= 0 || runs[i].o.query))
+            rc = fail_usage("with --next every FMU needs --csv, and --state-check/--query are for one FMU", "");
+    }
+    if (rc)
+        return rc;
+    setvbuf(stdout, NULL, _IOLBF, 0); /* rows reach the reader as they are computed */
+    for (int i = 0; i < n && !rc; i++)
+        rc = prepare(&runs[i]);
+    if (!rc && n == 1)
+        rc = runs[0].o.query ? query(&runs[0].f) : simulate(&runs[0].f, &runs[0].o, runs[0].uri);
+    else if (!rc)
+        rc = simulate_all(runs, n);
+    for (int i = n - 1; i >= 0; i--) {
+        rc = release(&runs[i], rc);
+        free(groups[i]);
+    }
     fflush(stdout);
-    free(binary);
-    free(uri);
+    free(runs);
     return rc;
 }
