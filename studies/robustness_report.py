@@ -288,7 +288,7 @@ def readme_table(worst: list[box.Worst], search, ms: list[margins.Margin], rows:
         failed = sum(r["status"] != "ok" for r in mine)
         lines.append(
             f"| {label} | {len(mine)} | {failed} | {_fmt(w.value)} | {'yes' if w.on_corner else 'no'} | "
-            f"{_fmt(d.passing, 3) if d and d.passing is not None else 'n/a'} |"
+            f"{_fmt(d.passing, 4) if d and d.passing is not None else 'n/a'} |"
         )
     if search is not None:
         lines += [

@@ -371,15 +371,19 @@ def test_links_resolve(doc):
 
 
 def test_readme_results_are_quoted_from_the_reproduction_report():
-    """The README's Results table copies docs/reproduction.md (a command's output), cell by cell."""
+    """The README's Results tables copy generated reports cell by cell: the claims table docs/reproduction.md
+    (``cosim reproduce``), the table between the robustness markers docs/robustness.md (``cosim robustness``)."""
     readme = (REPO / "README.md").read_text(encoding="utf-8")
-    report = (REPO / "docs" / "reproduction.md").read_text(encoding="utf-8")
     section = readme.split("\n## Results\n", 1)[1].split("\n## ", 1)[0]
-    rows = [line for line in section.splitlines() if line.startswith("| ") and not line.startswith("| claim")]
-    assert len(rows) >= 4
-    for row in rows:
-        for cell in (c.strip() for c in row.strip("|").split(" | ")):
-            assert cell in report, f"README Results: {cell!r} is not in docs/reproduction.md; copy it from there"
+    claims, _, rest = section.partition("<!-- robustness:begin")
+    robustness = rest.split("<!-- robustness:end", 1)[0]
+    for part, page in ((claims, "reproduction.md"), (robustness, "robustness.md")):
+        report = (REPO / "docs" / page).read_text(encoding="utf-8")
+        rows = [line for line in part.splitlines() if line.startswith("| ") and not line.startswith(("| claim", "| law"))]
+        assert len(rows) >= 4, page
+        for row in rows:
+            for cell in (c.strip() for c in row.strip("|").split(" | ")):
+                assert cell in report, f"README Results: {cell!r} is not in docs/{page}; copy it from there"
 
 
 # ------------------------------------------------------------------------------- the harness itself

@@ -146,10 +146,11 @@ def test_sigterm_during_a_step_that_never_returns_ends_the_run_after_the_grace_p
 
 def test_a_second_signal_ends_the_run_at_once(tmp_path, test_fmus, private_tmp):
     csv = tmp_path / "hung2.csv"
-    proc = cosim(private_tmp, "run", faulty_ssp(tmp_path, test_fmus, BLOCK, delay=0.05), "-o", csv,
+    proc = cosim(private_tmp, "run", faulty_ssp(tmp_path, test_fmus, BLOCK, delay=0.1), "-o", csv,
                  env={"COSIM_STOP_GRACE": "60"})  # fmt: skip
     deadline = time.monotonic() + 60
-    while time.monotonic() < deadline and not (csv.exists() and csv.read_text().count("\n") >= 4):
+    # 0.1 s of wall time per step: the 0.4 s flush puts rows 0 .. 0.3 s on disk before the step that blocks
+    while time.monotonic() < deadline and not (csv.exists() and csv.read_text().count("\n") >= 5):
         time.sleep(0.05)
     time.sleep(0.6)
     proc.send_signal(signal.SIGINT)
