@@ -40,7 +40,7 @@ bench: build
 	$(PY) -m benchmarks.bench --markdown docs/performance.md
 
 lint: $(STAMP)
-	$(PY) -m ruff check fmus orchestrator studies tests benchmarks
+	$(PY) -m ruff check fmus orchestrator studies campaigns tests benchmarks
 
 clean:
 	rm -rf build results .pytest_cache

@@ -120,7 +120,8 @@ def plot_scatter(
     if not focus or not params:
         return None
     plt = _plt()
-    fig, axes = plt.subplots(len(focus), len(params), figsize=(3.4 * len(params), 2.6 * len(focus) + 0.4), squeeze=False)
+    size = (3.4 * len(params), 2.6 * len(focus) + 0.4)
+    fig, axes = plt.subplots(len(focus), len(params), figsize=size, squeeze=False)
     for i, m in enumerate(focus):
         for j, p in enumerate(params):
             ax = axes[i, j]

@@ -1,7 +1,8 @@
 """Surface actuators with deflection and rate limits (Table 2): first-order (the default) or second-order.
 
-First order (``actuator_order`` 1): each actuator follows d_dot = (sat(d_cmd) - d) / tau, with |d_dot| <= rate_max and |d| <= delta_max. Over one
-substep h the command is held (zero-order hold) and the update is the *exact* solution of the lag,
+First order (``actuator_order`` 1): each actuator follows d_dot = (sat(d_cmd) - d) / tau, with |d_dot| <= rate_max
+and |d| <= delta_max. Over one substep h the command is held (zero-order hold) and the update is the *exact*
+solution of the lag,
 d+ = d + clip((c - d)(1 - exp(-h/tau)), -rate_max h, +rate_max h) with c = clip(d_cmd, +/-delta_max): d+ lies
 between d and c, so neither limit can ever be exceeded, whatever the command (+/-inf saturates, NaN holds).
 

@@ -109,7 +109,8 @@ class SensorSuite(SlaveBase):
         if self._state is None:
             return {_STATE_KEY: None}
         s = self._state
-        return {_STATE_KEY: {"j": s.j, "lag": list(s.lag), "line": [list(r) for r in s.line], "h": _finite_or_none(self._constants.h)}}
+        line = [list(r) for r in s.line]
+        return {_STATE_KEY: {"j": s.j, "lag": list(s.lag), "line": line, "h": _finite_or_none(self._constants.h)}}
 
     def restore_hidden_state(self, hidden: dict) -> None:
         saved = hidden[_STATE_KEY]

@@ -379,7 +379,7 @@ def test_readme_results_are_quoted_from_the_reproduction_report():
     robustness = rest.split("<!-- robustness:end", 1)[0]
     for part, page in ((claims, "reproduction.md"), (robustness, "robustness.md")):
         report = (REPO / "docs" / page).read_text(encoding="utf-8")
-        rows = [line for line in part.splitlines() if line.startswith("| ") and not line.startswith(("| claim", "| law"))]
+        rows = [ln for ln in part.splitlines() if ln.startswith("| ") and not ln.startswith(("| claim", "| law"))]
         assert len(rows) >= 4, page
         for row in rows:
             for cell in (c.strip() for c in row.strip("|").split(" | ")):

@@ -16,8 +16,8 @@ from fmpy import read_model_description
 from fmus.plant.model import OUTPUT_NAMES, advance, build_model, initial_state, outputs
 from fmus.plant.params import AircraftParams
 from fmus.sensors.params import SIGNALS, SensorParams
-from fmus.sensors.suite import NoiseSource, initial_state as sensor_initial_state
-from fmus.sensors.suite import make_constants, measure, sample
+from fmus.sensors.suite import NoiseSource, make_constants, measure, sample
+from fmus.sensors.suite import initial_state as sensor_initial_state
 from orchestrator.errors import SimulationError
 from orchestrator.testing import FmuHarness
 
