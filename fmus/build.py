@@ -37,7 +37,7 @@ import sys
 import tempfile
 import uuid
 import zipfile
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from xml.etree import ElementTree as ET
@@ -171,9 +171,13 @@ def stage_sources(spec: FmuSpec, stage: Path) -> Path:
     return stage / f"{spec.package}_slave.py"
 
 
-def load_slave_class(script: Path):
-    """Import a slave script in this process and return its pythonfmu slave class."""
-    from pythonfmu import Fmi2Slave
+def load_slave_class(script: Path, base: type | None = None) -> type:
+    """Import a slave script in this process and return its slave class: the one subclass of ``base``.
+
+    ``base`` is the edition's slave base class (default pythonfmu's ``Fmi2Slave``; pythonfmu3's ``Fmi3Slave``).
+    """
+    if base is None:
+        from pythonfmu import Fmi2Slave as base
 
     sys.path.insert(0, str(script.parent))
     spec = importlib.util.spec_from_file_location(script.stem, script)
@@ -183,17 +187,18 @@ def load_slave_class(script: Path):
     classes = [
         c
         for _, c in inspect.getmembers(module, inspect.isclass)
-        if issubclass(c, Fmi2Slave) and c is not Fmi2Slave and c.__module__ == module.__name__
+        if issubclass(c, base) and c is not base and c.__module__ == module.__name__
     ]
     if len(classes) != 1:
-        raise BuildError(f"{script}: expected exactly one Fmi2Slave subclass, found {len(classes)}")
+        raise BuildError(f"{script}: expected exactly one {base.__name__} subclass, found {len(classes)}")
     return classes[0]
 
 
 # ------------------------------------------------------------------------------------ post-processing
 
 
-def _unit_definitions(units: Sequence[str]) -> ET.Element:
+def unit_definitions(units: Sequence[str]) -> ET.Element:
+    """``<UnitDefinitions>`` with the SI base units of ``units`` (names from :data:`UNITS`; both editions)."""
     node = ET.Element("UnitDefinitions")
     for name in sorted(set(units)):
         if name not in UNITS:
@@ -225,22 +230,34 @@ def postprocess_model_description(xml: bytes, variables: Sequence, model_descrip
         var = by_name.get(name)
         if var is None:
             raise BuildError(f"variable {name!r} is registered but not declared in VARIABLES")
-        sv.set("description", var.description)
-        sv.set("variability", var.resolved_variability())
-        if var.causality == "parameter":
-            sv.attrib.pop("initial", None)
-        type_node = sv[0]
-        if type_node.tag == "Real" and var.unit:
-            type_node.set("unit", var.unit)
-        for key, text in var.limit_attributes().items():  # the range the model accepts (Real, Integer)
-            type_node.set(key, text)
+        complete_variable(sv, sv[0], var, real=sv[0].tag == "Real")
     used_units = [v.unit for v in variables if v.unit and v.kind is float]
     if used_units:
-        pos = list(root).index(root.find("CoSimulation")) + 1
-        root.insert(pos, _unit_definitions(used_units))
+        insert_unit_definitions(root, used_units)
     _write_model_structure(root, variables, index_of)
     ET.indent(root)
     return ET.tostring(root, encoding="UTF-8", xml_declaration=True)
+
+
+def complete_variable(node: ET.Element, type_node: ET.Element, var, real: bool) -> None:
+    """Write ``var``'s description, variability, unit (``real`` variables) and limits into its XML nodes.
+
+    ``node`` is the variable's element, ``type_node`` the one carrying unit and range: ``<ScalarVariable>`` and
+    its type child in FMI 2.0, the same typed element (``<Float64>``, ...) twice in FMI 3.0.
+    """
+    node.set("description", var.description)
+    node.set("variability", var.resolved_variability())
+    if var.causality == "parameter":
+        node.attrib.pop("initial", None)
+    if real and var.unit:
+        type_node.set("unit", var.unit)
+    for key, text in var.limit_attributes().items():  # the range the model accepts (Real/Float64, Integer/Int32)
+        type_node.set(key, text)
+
+
+def insert_unit_definitions(root: ET.Element, units: Sequence[str]) -> None:
+    """Put :func:`unit_definitions` of ``units`` right after ``<CoSimulation>`` (the schema's place for it)."""
+    root.insert(list(root).index(root.find("CoSimulation")) + 1, unit_definitions(units))
 
 
 def _write_model_structure(root: ET.Element, variables: Sequence, index_of: dict[str, int]) -> None:
@@ -264,6 +281,86 @@ def _write_model_structure(root: ET.Element, variables: Sequence, index_of: dict
         ET.SubElement(init, "Unknown", {"index": str(index_of[v.name])})
 
 
+# ------------------------------------------------------------------------------------------ editions
+
+
+@dataclass(frozen=True)
+class Edition:
+    """What the FMI 2.0 and the FMI 3.0 build of an FMU do differently; :data:`FMI2` and ``fmus.build3.FMI3``.
+
+    Everything else (staging, building in a child process, rewriting, validating, packing) is one code path.
+
+    Attributes
+    ----------
+    fmi_version : int
+        2 or 3.
+    pythonfmu : str
+        The builder's module (``pythonfmu``, ``pythonfmu3``), with ``FmuBuilder`` and the slave base class.
+    slave_base : str
+        Name of the slave base class in that module (``Fmi2Slave``, ``Fmi3Slave``).
+    capabilities : tuple of (str, bool)
+        Capability flags passed to ``FmuBuilder.build_FMU`` (FMI 2.0 and 3.0 spell them differently).
+    postprocess : callable
+        ``(xml, variables, description) -> xml``: completes the builder's modelDescription.
+    package : callable
+        ``FmuSpec -> str``: the name of the bundled core package.
+    stage : callable
+        ``(FmuSpec, stage_dir) -> Path``: writes the FMU's sources into ``stage_dir``, returns the slave script.
+    binary_dir : str
+        Archive folder of the Linux binary (FMI 2.0 ``binaries/linux64/``, 3.0 ``binaries/x86_64-linux/``).
+    token : str
+        modelDescription attribute that gets the content hash (``guid``, ``instantiationToken``).
+    dropped : tuple of str
+        Archive name prefixes removed from the built FMU.
+    module : str
+        The ``python -m`` module that builds one FMU in a child process (``--in-process``).
+    label : str
+        Prefix of messages naming the edition (``""``, ``"FMI 3.0 "``).
+    default_dest : str
+        Default output folder, relative to the repository.
+    ssp_help : str
+        ``--ssp`` help text.
+    """
+
+    fmi_version: int
+    pythonfmu: str
+    slave_base: str
+    capabilities: tuple[tuple[str, bool], ...]
+    postprocess: Callable[[bytes, Sequence, str | None], bytes]
+    package: Callable[[FmuSpec], str]
+    stage: Callable[[FmuSpec, Path], Path]
+    binary_dir: str
+    token: str
+    dropped: tuple[str, ...]
+    module: str
+    label: str
+    default_dest: str
+    ssp_help: str
+
+
+FMI2 = Edition(
+    fmi_version=2,
+    pythonfmu="pythonfmu",
+    slave_base="Fmi2Slave",
+    capabilities=(
+        ("needsExecutionTool", False),
+        ("canGetAndSetFMUstate", True),
+        ("canSerializeFMUstate", True),
+        ("canHandleVariableCommunicationStepSize", True),
+    ),
+    postprocess=postprocess_model_description,
+    package=lambda spec: spec.package,
+    stage=stage_sources,
+    binary_dir="binaries/linux64/",
+    token="guid",
+    dropped=(),
+    module="fmus.build",
+    label="",
+    default_dest="build/fmus",
+    ssp_help="also pack the SSP (e.g. models.ssp) from ssp/ and the FMUs",
+)
+
+
 ZIP_DATE = (1980, 1, 1, 0, 0, 0)  # fixed entry dates: the same sources give the same bytes
 
 
@@ -279,36 +376,40 @@ def write_reproducible_zip(path: Path, entries: dict[str, bytes]) -> None:
     tmp.replace(path)
 
 
-def rewrite_fmu(fmu: Path, transform, self_loading: bool = True) -> None:
+def rewrite_fmu(fmu: Path, transform, self_loading: bool = True, edition: Edition | None = None) -> None:
     """Replace modelDescription.xml inside ``fmu`` by ``transform(old_bytes)``, keeping every other entry.
 
-    The linux64 binary gets pythonfmu's exit hook disabled (:mod:`fmus.elfpatch`) and, with ``self_loading``,
-    the self-loading shim in front of it (:func:`fmus.selfload.make_self_loading_entries`: any host loads the
-    FMU without setting up Python). The guid becomes a hash of the FMU's content and the generation date is
-    dropped, so that rebuilding the same sources gives a byte-identical FMU (models.ssp is rebuilt, not committed).
+    ``edition`` (default :data:`FMI2`) says where the Linux binary is, what to drop and which attribute holds
+    the content hash. The Linux binary gets pythonfmu's exit hook disabled (:mod:`fmus.elfpatch`; pythonfmu3's
+    has the same one) and, with ``self_loading``, the self-loading shim in front of it
+    (:func:`fmus.selfload.make_self_loading_entries`, the shim's edition of the FMI version: any host loads the
+    FMU without setting up Python). The guid (FMI 3.0: instantiationToken) becomes a hash of the FMU's content
+    and the generation date is dropped, so that rebuilding the same sources gives a byte-identical FMU
+    (models.ssp is rebuilt, not committed).
     """
+    edition = edition or FMI2
     with zipfile.ZipFile(fmu) as zin:
         entries = {i.filename: zin.read(i.filename) for i in zin.infolist() if not i.is_dir()}
+    entries = {n: b for n, b in entries.items() if not n.startswith(edition.dropped)}
     for name in entries:
-        if name.startswith("binaries/linux64/") and name.endswith(".so"):
+        if name.startswith(edition.binary_dir) and name.endswith(".so"):
             entries[name] = disable_pythonfmu_exit_hook(entries[name])
-    xml = transform(entries.pop("modelDescription.xml"))
-    root = ET.fromstring(xml)
+    root = ET.fromstring(transform(entries.pop("modelDescription.xml")))
     if self_loading:
         cosim = root.find("CoSimulation")
         if cosim is None or not cosim.get("modelIdentifier"):
             raise BuildError(f"{fmu.name}: modelDescription has no CoSimulation modelIdentifier")
         try:
-            make_self_loading_entries(entries, cosim.get("modelIdentifier"))
+            make_self_loading_entries(entries, cosim.get("modelIdentifier"), fmi_version=edition.fmi_version)
         except SelfLoadError as exc:
             raise BuildError(f"{fmu.name}: {exc}") from None
     root.attrib.pop("generationDateAndTime", None)
-    root.set("guid", "")
+    root.set(edition.token, "")
     digest = hashlib.sha256()
     for name in sorted(entries):
         digest.update(name.encode() + b"\0" + entries[name])
     digest.update(ET.tostring(root))
-    root.set("guid", "{" + str(uuid.UUID(digest.hexdigest()[:32])) + "}")
+    root.set(edition.token, "{" + str(uuid.UUID(digest.hexdigest()[:32])) + "}")
     entries["modelDescription.xml"] = ET.tostring(root, encoding="UTF-8", xml_declaration=True)
     write_reproducible_zip(fmu, entries)
 
@@ -325,50 +426,51 @@ def validate_built_fmu(fmu: Path) -> None:
 # ------------------------------------------------------------------------------------------ building
 
 
-def build_script(script: Path, dest: Path, project_files: Sequence[Path] = ()) -> Path:
-    """Build one slave script into ``dest/<ModelIdentifier>.fmu`` in *this* process, post-process, validate."""
-    from pythonfmu import FmuBuilder
+def build_script(script: Path, dest: Path, project_files: Sequence[Path] = (), edition: Edition | None = None) -> Path:
+    """Build one slave script into ``dest/<ModelIdentifier>.fmu`` in *this* process, post-process, validate.
 
-    cls = load_slave_class(script)
+    ``edition`` (default :data:`FMI2`) names the builder (pythonfmu or pythonfmu3) and its post-processing.
+    """
+    edition = edition or FMI2
+    builder = importlib.import_module(edition.pythonfmu)
+    cls = load_slave_class(script, getattr(builder, edition.slave_base))
     variables = getattr(cls, "VARIABLES", None)
     if variables is None:
         raise BuildError(f"{script}: slave class {cls.__name__} has no VARIABLES list")
     dest.mkdir(parents=True, exist_ok=True)
     fmu = Path(
-        FmuBuilder.build_FMU(
-            script,
-            dest=dest,
-            project_files=[str(p) for p in project_files],
-            needsExecutionTool=False,
-            canGetAndSetFMUstate=True,
-            canSerializeFMUstate=True,
-            canHandleVariableCommunicationStepSize=True,
+        builder.FmuBuilder.build_FMU(
+            script, dest=dest, project_files=[str(p) for p in project_files], **dict(edition.capabilities)
         )
     )
     doc = (inspect.getdoc(cls) or "").split("\n\n")[0].replace("\n", " ") or None
-    rewrite_fmu(fmu, lambda xml: postprocess_model_description(xml, variables, doc))
+    rewrite_fmu(fmu, lambda xml: edition.postprocess(xml, variables, doc), edition=edition)
     validate_built_fmu(fmu)
     return fmu
 
 
-def build_one_here(name: str, dest: Path) -> Path:
+def build_one_here(name: str, dest: Path, edition: Edition | None = None) -> Path:
     """Stage and build the project FMU ``name`` in this process (use :func:`build_fmus` from other code)."""
+    edition = edition or FMI2
     spec = FMUS[name]
-    with tempfile.TemporaryDirectory(prefix=f"stage_{name}_") as tmp:
+    with tempfile.TemporaryDirectory(prefix=f"stage{edition.fmi_version}_{name}_") as tmp:
         stage = Path(tmp)
-        script = stage_sources(spec, stage)
-        fmu = build_script(script, stage / "out", [stage / spec.package])
+        script = edition.stage(spec, stage)
+        fmu = build_script(script, stage / "out", [stage / edition.package(spec)], edition)
         target = dest / f"{spec.model_identifier}.fmu"
         dest.mkdir(parents=True, exist_ok=True)
         shutil.move(str(fmu), target)
     return target
 
 
-def build_fmus(dest: Path, names: Sequence[str] | None = None, jobs: int = 4) -> dict[str, Path]:
+def build_fmus(
+    dest: Path, names: Sequence[str] | None = None, jobs: int = 4, edition: Edition | None = None
+) -> dict[str, Path]:
     """Build project FMUs, each in its own Python process, into ``dest``; return name -> path.
 
-    Raises :class:`BuildError` with every failing FMU's message.
+    ``edition`` defaults to :data:`FMI2`. Raises :class:`BuildError` with every failing FMU's message.
     """
+    edition = edition or FMI2
     names = list(names or FMUS)
     unknown = [n for n in names if n not in FMUS]
     if unknown:
@@ -381,7 +483,7 @@ def build_fmus(dest: Path, names: Sequence[str] | None = None, jobs: int = 4) ->
     while pending or procs:
         while pending and len(procs) < max(1, jobs):
             n = pending.pop(0)
-            cmd = [sys.executable, "-m", "fmus.build", "--in-process", "--dest", str(dest), n]
+            cmd = [sys.executable, "-m", edition.module, "--in-process", "--dest", str(dest), n]
             procs[n] = subprocess.Popen(cmd, env=env, cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
         n, p = next(iter(procs.items()))
         out, _ = p.communicate()
@@ -390,7 +492,7 @@ def build_fmus(dest: Path, names: Sequence[str] | None = None, jobs: int = 4) ->
             lines = out.decode(errors="replace").strip().splitlines()
             errors.append(f"{n}: " + (lines[-1] if lines else f"exit code {p.returncode}"))
     if errors:
-        raise BuildError("FMU build failed:\n  " + "\n  ".join(errors))
+        raise BuildError(f"{edition.label}FMU build failed:\n  " + "\n  ".join(errors))
     return {n: dest / f"{FMUS[n].model_identifier}.fmu" for n in names}
 
 
@@ -416,19 +518,23 @@ def pack_ssp(fmus: dict[str, Path], out: Path, source: Path = SSP_SOURCE) -> Pat
     return out
 
 
-def main(argv: Sequence[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m fmus.build", description=__doc__.split("\n\n")[0])
+def main(argv: Sequence[str] | None = None, edition: Edition | None = None, description: str | None = None) -> int:
+    """``python -m fmus.build`` (and, with ``fmus.build3``'s edition and docstring, ``python -m fmus.build3``)."""
+    edition = edition or FMI2
+    parser = argparse.ArgumentParser(
+        prog=f"python -m {edition.module}", description=(description or __doc__).split("\n\n")[0]
+    )
     parser.add_argument("names", nargs="*", help=f"FMUs to build (default all: {', '.join(FMUS)})")
-    parser.add_argument("--dest", type=Path, default=REPO / "build" / "fmus", help="output folder")
-    parser.add_argument("--ssp", type=Path, help="also pack the SSP (e.g. models.ssp) from ssp/ and the FMUs")
+    parser.add_argument("--dest", type=Path, default=REPO / edition.default_dest, help="output folder")
+    parser.add_argument("--ssp", type=Path, help=edition.ssp_help)
     parser.add_argument("--in-process", action="store_true", help=argparse.SUPPRESS)
     args = parser.parse_args(argv)
     try:
         if args.in_process:
             for n in args.names:
-                build_one_here(n, args.dest.resolve())
+                build_one_here(n, args.dest.resolve(), edition)
         else:
-            built = build_fmus(args.dest, args.names or None)
+            built = build_fmus(args.dest, args.names or None, edition=edition)
             for path in built.values():
                 print(f"built {path}")
             if args.ssp:

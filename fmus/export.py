@@ -23,7 +23,7 @@ from pathlib import Path
 from fmus.build import FMUS, HERE, REPO, SSP_SOURCE, BuildError, FmuSpec, build_fmus, bundled_sources, pack_ssp
 from fmus.selfload import (  # module_name and imported_names: re-exported for the bundle test
     CONFIG_NAME,
-    ORIGINAL_DIR,
+    PLATFORM_DIRS,
     imported_names,  # noqa: F401
     imports_from_entries,
     module_name,  # noqa: F401
@@ -34,7 +34,15 @@ from orchestrator import CosimError
 DEFAULT_BUILD = REPO / "build" / "fmus"
 PROJECT = "ifntsm-cosim"  # the distribution whose declared dependency ranges requirements.txt reuses
 DOC = "docs/other-tools.md"
-CONFIG = f"{ORIGINAL_DIR}/{CONFIG_NAME}"  # what a self-loading FMU says about the Python it needs
+BUILDER = ("build.py", "elfpatch.py", "selfload.py")  # the tooling in fmus/ that shapes every FMU's bytes
+
+
+def config_name(fmi_version: int = 2) -> str:
+    """Archive name of the selfload.cfg in which a self-loading FMU says which Python it needs."""
+    return f"{PLATFORM_DIRS[fmi_version]}/pythonfmu/{CONFIG_NAME}"
+
+
+CONFIG = config_name(2)
 
 
 class ExportError(CosimError):
@@ -57,29 +65,41 @@ class Export:
 # --------------------------------------------------------------------------------------------- freshness
 
 
-def fmu_sources(spec: FmuSpec) -> list[Path]:
-    """Every file whose content goes into (or shapes) the FMU of ``spec``: what it bundles and the builder."""
-    builder = [HERE / "build.py", HERE / "elfpatch.py", HERE / "selfload.py", *sorted((HERE / "shim").iterdir())]
-    return sorted(set(bundled_sources(spec).values())) + [p for p in builder if p.is_file()]
+def fmu_sources(
+    spec: FmuSpec,
+    bundled: Callable[[FmuSpec], dict[str, Path]] = bundled_sources,
+    builder: Iterable[str] = BUILDER,
+) -> list[Path]:
+    """Every file whose content goes into (or shapes) the FMU of ``spec``: what it bundles and the builder.
+
+    ``bundled`` and ``builder`` name the edition's (FMI 3.0: ``fmus.build3.bundled_sources3``, plus build3.py).
+    """
+    tooling = [*(HERE / n for n in builder), *sorted((HERE / "shim").iterdir())]
+    return sorted(set(bundled(spec).values())) + [p for p in tooling if p.is_file()]
 
 
-def stale_fmus(build_dir: Path, names: Iterable[str] = tuple(FMUS)) -> list[str]:
-    """Names of the FMUs in ``build_dir`` that are missing or older than one of their sources."""
+def stale_fmus(
+    build_dir: Path,
+    names: Iterable[str] = tuple(FMUS),
+    sources: Callable[[FmuSpec], list[Path]] = fmu_sources,
+) -> list[str]:
+    """Names of the FMUs in ``build_dir`` that are missing or older than one of their ``sources``."""
     stale = []
     for name in names:
         fmu = Path(build_dir) / f"{FMUS[name].model_identifier}.fmu"
-        if not fmu.is_file() or fmu.stat().st_mtime < max(p.stat().st_mtime for p in fmu_sources(FMUS[name])):
+        if not fmu.is_file() or fmu.stat().st_mtime < max(p.stat().st_mtime for p in sources(FMUS[name])):
             stale.append(name)
     return stale
 
 
-def _given_fmus(folder: Path) -> dict[str, Path]:
+def given_fmus(folder: Path, builder: str = "fmus.build") -> dict[str, Path]:
+    """The FMU files of ``folder`` by name; :class:`ExportError` naming the missing ones and ``builder``."""
     paths = {name: Path(folder) / f"{spec.model_identifier}.fmu" for name, spec in FMUS.items()}
     missing = [p.name for p in paths.values() if not p.is_file()]
     if missing:
         raise ExportError(
             f"{folder}: missing {', '.join(missing)}; build them with "
-            f"'python -m fmus.build --dest {folder}' or leave out --fmus"
+            f"'python -m {builder} --dest {folder}' or leave out --fmus"
         )
     return paths
 
@@ -89,7 +109,7 @@ def locate_fmus(
 ) -> tuple[dict[str, Path], bool]:
     """The four FMU files to export and whether they were (re)built now."""
     if fmu_dir is not None:
-        return _given_fmus(fmu_dir), False
+        return given_fmus(fmu_dir), False
     stale = list(FMUS) if rebuild else stale_fmus(build_dir)
     if stale:
         say(f"building {', '.join(stale)} into {build_dir}")
@@ -97,7 +117,7 @@ def locate_fmus(
             build_fmus(build_dir, stale)
         except BuildError as exc:
             raise ExportError(str(exc)) from None
-    return _given_fmus(build_dir), bool(stale)
+    return given_fmus(build_dir), bool(stale)
 
 
 # ------------------------------------------------------------------------------------ runtime imports
@@ -154,21 +174,22 @@ def requirement_line(module: str) -> str:
     return f"{dist}{spec}  # tested with {dist} {installed}"
 
 
-def needed_python(fmu: Path) -> str | None:
+def needed_python(fmu: Path, fmi_version: int = 2) -> str | None:
     """The ``major.minor`` a self-loading FMU asks for (``python=`` of its selfload.cfg); None if not self-loading."""
+    config = config_name(fmi_version)
     with zipfile.ZipFile(fmu) as zf:
-        if CONFIG not in zf.namelist():
+        if config not in zf.namelist():
             return None
-        lines = zf.read(CONFIG).decode().splitlines()
+        lines = zf.read(config).decode().splitlines()
     return next((line.partition("=")[2] for line in lines if line.startswith("python=")), None)
 
 
-def python_lines(fmus: Mapping[str, Path], built_here: bool) -> list[str]:
+def python_lines(fmus: Mapping[str, Path], built_here: bool, fmi_version: int = 2) -> list[str]:
     """The comment lines saying which Python the FMUs need: what their shim accepts (any patch release of one
     major.minor, measured: docs/other-tools.md), not the exact version that happened to build them."""
     py = platform.python_version()
     source = "built" if built_here else "exported"
-    versions = {needed_python(path) for path in fmus.values()}
+    versions = {needed_python(path, fmi_version) for path in fmus.values()}
     if None in versions or len(versions) != 1:
         return [
             f"# Some FMUs are not self-loading ({source} by CPython {py}): host them with the Python they were "
@@ -183,17 +204,25 @@ def python_lines(fmus: Mapping[str, Path], built_here: bool) -> list[str]:
     ]
 
 
-def requirements_text(fmus: Mapping[str, Path], built_here: bool) -> str:
+# FMI version -> (what the FMUs are called, their pythonfmu, the recipe) in requirements.txt
+_REQUIREMENTS_WORDS = {
+    2: ("FMUs", "pythonfmu", "docs/other-tools.md"),
+    3: ("FMI 3.0 FMUs", "pythonfmu3", "docs/other-tools.md (FMI 3.0 section)"),
+}
+
+
+def requirements_text(fmus: Mapping[str, Path], built_here: bool, fmi_version: int = 2) -> str:
     """requirements.txt: the third-party packages the FMUs' code imports, which FMU needs which, and Python."""
     needed: dict[str, list[str]] = {}
     for path in fmus.values():
         for module in sorted(third_party(runtime_imports(path))):
             needed.setdefault(module, []).append(path.stem)
+    what, runtime, recipe = _REQUIREMENTS_WORDS[fmi_version]
     lines = [
-        "# Python packages the FMUs import at run time, for the Python that hosts them (pip install -r).",
-        "# pythonfmu needs no install: each FMU bundles its runtime in resources/pythonfmu.",
-        *python_lines(fmus, built_here),
-        "# Host recipe: README.txt and docs/other-tools.md.",
+        f"# Python packages the {what} import at run time, for the Python that hosts them (pip install -r).",
+        f"# {runtime} needs no install: each FMU bundles its runtime in resources/{runtime}.",
+        *python_lines(fmus, built_here, fmi_version),
+        f"# Host recipe: README.txt and {recipe}.",
     ]
     for module, users in sorted(needed.items()):
         lines.append(f"# needed by {', '.join(users)}")
@@ -253,12 +282,28 @@ def export_fmus(
 
     ``self_contained``: each FMU carries its own Python runtime (:func:`fmus.runtime.self_contained_fmu`).
     """
+    dest = check_export_dest(dest)
+    fmus, rebuilt = locate_fmus(fmu_dir, rebuild, say)
+    copied = copy_fmus(fmus, dest, self_contained)
+    runtimes = _carry_runtimes(copied, say) if self_contained else {}
+    ssp = pack_ssp(copied, dest / "models.ssp")
+    readme = README.format(doc=DOC) + (SELF_CONTAINED_README if self_contained else "")
+    requirements, readme = write_texts(dest, requirements_text(copied, built_here=fmu_dir is None), readme)
+    return Export(dest, copied, ssp, requirements, readme, rebuilt, runtimes)
+
+
+def check_export_dest(dest: Path) -> Path:
+    """``dest`` as a Path; :class:`ExportError` if it is a file or the SSP sources are not here (both editions)."""
     dest = Path(dest)
     if dest.exists() and not dest.is_dir():
         raise ExportError(f"{dest}: exists and is not a directory; give a folder to export into")
     if not (SSP_SOURCE / "SystemStructure.ssd").is_file():
         raise ExportError(f"{SSP_SOURCE}: no SystemStructure.ssd; cosim export runs from the source checkout")
-    fmus, rebuilt = locate_fmus(fmu_dir, rebuild, say)
+    return dest
+
+
+def copy_fmus(fmus: Mapping[str, Path], dest: Path, self_contained: bool = False) -> dict[str, Path]:
+    """Copy the FMU files into ``dest`` (created); name -> copy. Exporting into the build folder copies nothing."""
     dest.mkdir(parents=True, exist_ok=True)
     copied = {}
     for name, path in fmus.items():
@@ -267,13 +312,15 @@ def export_fmus(
             shutil.copyfile(path, copied[name])
         elif self_contained:
             raise ExportError(f"{dest}: holds the FMUs to export; give another folder for --self-contained")
-    runtimes = _carry_runtimes(copied, say) if self_contained else {}
-    ssp = pack_ssp(copied, dest / "models.ssp")
-    requirements = dest / "requirements.txt"
-    requirements.write_text(requirements_text(copied, built_here=fmu_dir is None))
-    readme = dest / "README.txt"
-    readme.write_text(README.format(doc=DOC) + (SELF_CONTAINED_README if self_contained else ""))
-    return Export(dest, copied, ssp, requirements, readme, rebuilt, runtimes)
+    return copied
+
+
+def write_texts(dest: Path, requirements: str, readme: str) -> tuple[Path, Path]:
+    """Write ``dest/requirements.txt`` and ``dest/README.txt``; return their paths."""
+    requirements_path, readme_path = dest / "requirements.txt", dest / "README.txt"
+    requirements_path.write_text(requirements)
+    readme_path.write_text(readme)
+    return requirements_path, readme_path
 
 
 SELF_CONTAINED_README = """

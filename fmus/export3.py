@@ -11,39 +11,42 @@ than one of its sources. Not for the FMI 3.0 editions (refused by name): ``--sel
 
 from __future__ import annotations
 
-import platform
-import shutil
 import zipfile
-from collections.abc import Callable, Iterable, Mapping
+from collections.abc import Callable, Iterable
 from pathlib import Path
 from xml.etree import ElementTree
 
-from fmus.build import FMUS, HERE, REPO, SSP_SOURCE, BuildError, FmuSpec, pack_ssp
-from fmus.export import DOC, Export, ExportError, requirement_line, runtime_imports
-from fmus.selfload import CONFIG_NAME, PLATFORM_DIRS, third_party
+from fmus.build import FMUS, REPO, BuildError, FmuSpec, pack_ssp
+from fmus.export import (
+    BUILDER,
+    DOC,
+    Export,
+    ExportError,
+    check_export_dest,
+    config_name,
+    copy_fmus,
+    fmu_sources,
+    given_fmus,
+    requirements_text,
+    stale_fmus,
+    write_texts,
+)
 
 DEFAULT_BUILD3 = REPO / "build" / "fmus" / "fmi3"
 SSP_NAME = "models-fmi3.ssp"
-CONFIG3 = f"{PLATFORM_DIRS[3]}/pythonfmu/{CONFIG_NAME}"  # selfload.cfg of a self-loading FMI 3.0 FMU
+CONFIG3 = config_name(3)  # selfload.cfg of a self-loading FMI 3.0 FMU
 
 
 def fmu_sources3(spec: FmuSpec) -> list[Path]:
     """Every file whose content goes into (or shapes) the FMI 3.0 edition of ``spec``."""
     from fmus.build3 import bundled_sources3
 
-    builder = [HERE / n for n in ("build.py", "build3.py", "elfpatch.py", "selfload.py")]
-    builder += sorted((HERE / "shim").iterdir())
-    return sorted(set(bundled_sources3(spec).values())) + [p for p in builder if p.is_file()]
+    return fmu_sources(spec, bundled_sources3, (*BUILDER, "build3.py"))
 
 
 def stale_fmus3(build_dir: Path, names: Iterable[str] = tuple(FMUS)) -> list[str]:
     """Names of the FMI 3.0 FMUs in ``build_dir`` that are missing or older than one of their sources."""
-    stale = []
-    for name in names:
-        fmu = Path(build_dir) / f"{FMUS[name].model_identifier}.fmu"
-        if not fmu.is_file() or fmu.stat().st_mtime < max(p.stat().st_mtime for p in fmu_sources3(FMUS[name])):
-            stale.append(name)
-    return stale
+    return stale_fmus(build_dir, names, fmu_sources3)
 
 
 def _fmi_version(path: Path) -> str:
@@ -70,63 +73,11 @@ def locate_fmus3(
             build_fmus3(build_dir, stale)
         except BuildError as exc:
             raise ExportError(str(exc)) from None
-    paths = {name: folder / f"{spec.model_identifier}.fmu" for name, spec in FMUS.items()}
-    missing = [p.name for p in paths.values() if not p.is_file()]
-    if missing:
-        raise ExportError(
-            f"{folder}: missing {', '.join(missing)}; build them with "
-            f"'python -m fmus.build3 --dest {folder}' or leave out --fmus"
-        )
+    paths = given_fmus(folder, "fmus.build3")
     other = [f"{p.name} (FMI {v})" for p in paths.values() if (v := _fmi_version(p)) != "3.0"]
     if other:
         raise ExportError(f"{folder}: not FMI 3.0: {', '.join(other)}; --fmi 3 exports the FMI 3.0 editions")
     return paths, bool(stale)
-
-
-def needed_python3(fmu: Path) -> str | None:
-    """The ``major.minor`` a self-loading FMI 3.0 FMU asks for (its selfload.cfg); None if not self-loading."""
-    with zipfile.ZipFile(fmu) as zf:
-        if CONFIG3 not in zf.namelist():
-            return None
-        lines = zf.read(CONFIG3).decode().splitlines()
-    return next((line.partition("=")[2] for line in lines if line.startswith("python=")), None)
-
-
-def python_lines3(fmus: Mapping[str, Path], built_here: bool) -> list[str]:
-    """The comment lines saying which Python the FMUs need (as :func:`fmus.export.python_lines` for 2.0)."""
-    py, source = platform.python_version(), "built" if built_here else "exported"
-    versions = {needed_python3(path) for path in fmus.values()}
-    if None in versions or len(versions) != 1:
-        return [
-            f"# Some FMUs are not self-loading ({source} by CPython {py}): host them with the Python they were "
-            "built with, loaded as docs/other-tools.md describes."
-        ]
-    (version,) = versions
-    return [
-        f"# Python: any CPython {version} (every {version}.x patch release) with its shared library "
-        f"libpython{version}.so.1.0; the FMUs find it",
-        f"# themselves (no environment variable needed), and refuse other versions. {source.capitalize()} by "
-        f"CPython {py} ({platform.system()} {platform.machine()}).",
-    ]
-
-
-def requirements_text3(fmus: Mapping[str, Path], built_here: bool) -> str:
-    """requirements.txt of the FMI 3.0 editions: third-party imports, which FMU needs which, and Python."""
-    needed: dict[str, list[str]] = {}
-    for path in fmus.values():
-        for module in sorted(third_party(runtime_imports(path))):
-            needed.setdefault(module, []).append(path.stem)
-    lines = [
-        "# Python packages the FMI 3.0 FMUs import at run time, for the Python that hosts them (pip install -r).",
-        "# pythonfmu3 needs no install: each FMU bundles its runtime in resources/pythonfmu3.",
-        *python_lines3(fmus, built_here),
-        "# Host recipe: README.txt and docs/other-tools.md (FMI 3.0 section).",
-    ]
-    for module, users in sorted(needed.items()):
-        lines += [f"# needed by {', '.join(users)}", requirement_line(module)]
-    if not needed:
-        lines.append("# (the FMUs import nothing outside the standard library)")
-    return "\n".join(lines) + "\n"
 
 
 README3 = """\
@@ -172,21 +123,10 @@ def export_fmus3(
     dest: Path, fmu_dir: Path | None = None, *, rebuild: bool = False, say: Callable[[str], None] = print
 ) -> Export:
     """Write the FMI 3.0 FMUs, models-fmi3.ssp, requirements.txt and README.txt into ``dest``."""
-    dest = Path(dest)
-    if dest.exists() and not dest.is_dir():
-        raise ExportError(f"{dest}: exists and is not a directory; give a folder to export into")
-    if not (SSP_SOURCE / "SystemStructure.ssd").is_file():
-        raise ExportError(f"{SSP_SOURCE}: no SystemStructure.ssd; cosim export runs from the source checkout")
+    dest = check_export_dest(dest)
     fmus, rebuilt = locate_fmus3(fmu_dir, rebuild, say)
-    dest.mkdir(parents=True, exist_ok=True)
-    copied = {}
-    for name, path in fmus.items():
-        copied[name] = dest / path.name
-        if not (copied[name].exists() and copied[name].samefile(path)):
-            shutil.copyfile(path, copied[name])
+    copied = copy_fmus(fmus, dest)
     ssp = pack_ssp(copied, dest / SSP_NAME)
-    requirements = dest / "requirements.txt"
-    requirements.write_text(requirements_text3(copied, built_here=fmu_dir is None))
-    readme = dest / "README.txt"
-    readme.write_text(README3.format(doc=DOC))
+    text = requirements_text(copied, built_here=fmu_dir is None, fmi_version=3)
+    requirements, readme = write_texts(dest, text, README3.format(doc=DOC))
     return Export(dest, copied, ssp, requirements, readme, rebuilt)
