@@ -34,7 +34,6 @@ import json
 import os
 import re
 import shutil
-import struct
 import subprocess
 import sys
 import sysconfig
@@ -46,6 +45,8 @@ from pathlib import Path
 from xml.etree import ElementTree as ET
 
 from fmus.build import write_reproducible_zip
+from fmus.elfpatch import Elf, newest, read_elf, set_runpath
+from fmus.selfload import reachable_modules
 from orchestrator import CosimError
 
 VERSION = "3.11"  # the CPython the shim and pythonfmu's binary are built for
@@ -166,58 +167,37 @@ def _module_of(path: Path, root: Path) -> tuple[str, bool]:
     return ".".join(parts[:-1] if is_package else parts), is_package
 
 
-def _names_in(tree: ast.AST, module: str, is_package: bool) -> tuple[set[str], set[str]]:
-    """Absolute imported names and ``alias.attr`` uses of imported modules (``np.random`` -> numpy.random)."""
-    package = module if is_package else module.rpartition(".")[0]
-    imports: set[str] = set()
+def _attribute_uses(tree: ast.AST) -> set[str]:
+    """``alias.attr`` uses of modules the AST imports, by their absolute names (``np.random`` -> numpy.random)."""
     aliases: dict[str, str] = {}
     for node in ast.walk(tree):
         if isinstance(node, ast.Import):
             for a in node.names:
-                imports.add(a.name)
                 aliases[a.asname or a.name.split(".")[0]] = a.name if a.asname else a.name.split(".")[0]
-        elif isinstance(node, ast.ImportFrom) and node.module != "__future__":
-            base = node.module or ""
-            if node.level:
-                anchor = package.split(".")[: len(package.split(".")) - (node.level - 1)]
-                base = ".".join([*anchor, base] if base else anchor)
-            imports.add(base)
-            imports.update(f"{base}.{a.name}" for a in node.names if a.name != "*")
-    attributes = {
+    return {
         f"{aliases[n.value.id]}.{n.attr}"
         for n in ast.walk(tree)
         if isinstance(n, ast.Attribute) and isinstance(n.value, ast.Name) and n.value.id in aliases
     }
-    return imports, attributes
 
 
 def model_names(resources: Path) -> ModelNames:
-    """Follow the imports of the slave module (``resources/slavemodule.txt``) through the bundled modules.
+    """Follow the imports of the slave module (``resources/slavemodule.txt``) through the bundled modules
+    (:func:`fmus.selfload.reachable_modules`): the outside modules they import and their ``module.attr`` uses.
 
     Every import counts, at any depth of the code (one inside a function may run, e.g. on an error path).
     """
     sources = {}
     for path in sorted(resources.rglob("*.py")):
         name, is_package = _module_of(path, resources)
-        sources[name] = (path, is_package)
+        sources[name] = (path.read_bytes(), is_package)
     entry = (resources / "slavemodule.txt").read_text().strip()
     bundled = {m.split(".")[0] for m in sources}
     imports: set[str] = set()
     attributes: set[str] = set()
-    seen: set[str] = set()
-    todo = [entry]
-    while todo:
-        module = todo.pop()
-        if module in seen or module not in sources:
-            continue
-        seen.add(module)
-        path, is_package = sources[module]
-        found, attrs = _names_in(ast.parse(path.read_bytes(), str(path)), module, is_package)
-        for name in found:
-            parts = name.split(".")
-            todo.extend(".".join(parts[: i + 1]) for i in range(len(parts)))
-        imports.update(n for n in found if n.split(".")[0] not in bundled)
-        attributes.update(a for a in attrs if a.split(".")[0] not in bundled)
+    for _, tree, names in reachable_modules(sources, entry):
+        imports.update(n for n in names if n.split(".")[0] not in bundled)
+        attributes.update(a for a in _attribute_uses(tree) if a.split(".")[0] not in bundled)
     return ModelNames(frozenset(imports), frozenset(attributes))
 
 
@@ -336,122 +316,6 @@ def run_probe(fmu: Fmu, names: Iterable[str], env: Mapping[str, str], interprete
         last = (done.stderr.strip().splitlines() or [f"exit code {done.returncode}"])[-1]
         raise RuntimeBundleError(f"{fmu.tree.name}: driving the FMU to see what it imports failed: {last}")
     return {key: json.loads(value) for key, value in out.items()}
-
-
-# ------------------------------------------------------------------------------------------ ELF files
-
-
-@dataclass(frozen=True)
-class Elf:
-    """What the dynamic loader reads of one shared object."""
-
-    needed: tuple[str, ...]
-    runpath: str | None
-    versions: tuple[str, ...]  # symbol versions needed: GLIBC_2.34, GLIBCXX_3.4.30, ...
-
-
-def _sections(elf: bytes) -> list[tuple[int, ...]]:
-    """(sh_type, sh_offset, sh_size, sh_link, sh_info) per section of a little-endian ELF64 file."""
-    if elf[:4] != b"\x7fELF" or elf[4] != 2 or elf[5] != 1:
-        raise ValueError("not a little-endian ELF64 file")
-    (shoff,) = struct.unpack_from("<Q", elf, 0x28)
-    shentsize, shnum = struct.unpack_from("<HH", elf, 0x3A)
-    out = []
-    for i in range(shnum):
-        _, sh_type, _, _, offset, size, link, info = struct.unpack_from("<IIQQQQII", elf, shoff + i * shentsize)
-        out.append((sh_type, offset, size, link, info))
-    return out
-
-
-_SHT_DYNSYM, _SHT_DYNAMIC, _SHT_VERNEED, _SHT_VERDEF = 11, 6, 0x6FFFFFFE, 0x6FFFFFFD
-_DT_NEEDED, _DT_SONAME, _DT_RPATH, _DT_RUNPATH = 1, 14, 15, 29
-
-
-def _dynamic(elf: bytes) -> tuple[list[tuple[int, int]], int, list[tuple[int, ...]]]:
-    sections = _sections(elf)
-    dyn = next((s for s in sections if s[0] == _SHT_DYNAMIC), None)
-    if dyn is None:
-        raise ValueError("no .dynamic section")
-    entries = [struct.unpack_from("<qQ", elf, o) for o in range(dyn[1], dyn[1] + dyn[2], 16)]
-    return entries, sections[dyn[3]][1], sections
-
-
-def _cstr(elf: bytes, at: int) -> str:
-    return elf[at : elf.index(b"\0", at)].decode()
-
-
-def _string_refs(elf: bytes) -> list[int]:
-    """Every offset into .dynstr the loader may read (dynamic tags, symbol names, version names)."""
-    entries, _, sections = _dynamic(elf)
-    refs = [val for tag, val in entries if tag in (_DT_NEEDED, _DT_SONAME, _DT_RPATH, _DT_RUNPATH)]
-    for sh_type, off, size, _, info in sections:
-        if sh_type == _SHT_DYNSYM:
-            refs += [struct.unpack_from("<I", elf, o)[0] for o in range(off, off + size, 24)]
-        elif sh_type == _SHT_VERNEED:
-            for _ in range(info):
-                _, cnt, file, aux, nxt = struct.unpack_from("<HHIII", elf, off)
-                refs.append(file)
-                a = off + aux
-                for _ in range(cnt):
-                    refs.append(struct.unpack_from("<I", elf, a + 8)[0])
-                    a += struct.unpack_from("<I", elf, a + 12)[0]
-                off += nxt
-        elif sh_type == _SHT_VERDEF:
-            for _ in range(info):
-                _, _, _, cnt, _, aux, nxt = struct.unpack_from("<HHHHIII", elf, off)
-                a = off + aux
-                for _ in range(cnt):
-                    name, anext = struct.unpack_from("<II", elf, a)
-                    refs.append(name)
-                    a += anext
-                off += nxt
-    return refs
-
-
-def read_elf(elf: bytes) -> Elf:
-    """The needed libraries, run path and needed symbol versions of a shared object."""
-    entries, strtab, sections = _dynamic(elf)
-    needed = tuple(_cstr(elf, strtab + v) for t, v in entries if t == _DT_NEEDED)
-    paths = [_cstr(elf, strtab + v) for t, v in entries if t in (_DT_RUNPATH, _DT_RPATH)]
-    versions = set()
-    for sh_type, off, _, link, info in sections:
-        if sh_type == _SHT_VERNEED:
-            names_at = sections[link][1]
-            for _ in range(info):
-                _, cnt, _, aux, nxt = struct.unpack_from("<HHIII", elf, off)
-                a = off + aux
-                for _ in range(cnt):
-                    versions.add(_cstr(elf, names_at + struct.unpack_from("<I", elf, a + 8)[0]))
-                    a += struct.unpack_from("<I", elf, a + 12)[0]
-                off += nxt
-    return Elf(needed, paths[0] if paths else None, tuple(sorted(versions)))
-
-
-def set_runpath(elf: bytes, value: str) -> bytes:
-    """Overwrite the DT_RUNPATH/DT_RPATH string of ``elf`` in place with ``value`` (not longer than the old).
-
-    Refuses (ValueError) when another name shares the old string's bytes (linkers merge string tails).
-    """
-    entries, strtab, _ = _dynamic(elf)
-    out = bytearray(elf)
-    for tag, val in entries:
-        if tag not in (_DT_RUNPATH, _DT_RPATH):
-            continue
-        start = strtab + val
-        old = _cstr(elf, start)
-        if len(value.encode()) > len(old.encode()):
-            raise ValueError(f"run path {value!r} is longer than the old {old!r}")
-        if any(val < ref < val + len(old.encode()) for ref in _string_refs(elf)):
-            raise ValueError(f"run path {old!r} shares its bytes with another name")
-        new = value.encode().ljust(len(old.encode()), b"\0")
-        out[start : start + len(new)] = new
-    return bytes(out)
-
-
-def newest(versions: Iterable[str], prefix: str) -> str:
-    """``GLIBC_2.35`` from a set of symbol versions (the highest with exactly that prefix)."""
-    found = [v for v in versions if re.fullmatch(re.escape(prefix) + r"_[\d.]+", v)]
-    return max(found, key=lambda v: tuple(int(x) for x in v.split("_")[1].split(".")), default="")
 
 
 # --------------------------------------------------------------------------------------------- the plan

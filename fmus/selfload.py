@@ -27,7 +27,7 @@ import subprocess
 import sys
 import sysconfig
 import tempfile
-from collections.abc import Iterable, Mapping
+from collections.abc import Iterable, Iterator, Mapping
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -134,8 +134,29 @@ def imported_names(tree: ast.AST, module: str, is_package: bool) -> set[str]:
                 anchor = package.split(".")[: len(package.split(".")) - (node.level - 1)]
                 base = ".".join([*anchor, base] if base else anchor)
             names.add(base)
-            names.update(f"{base}.{a.name}" for a in node.names)  # "from pkg import submodule"
+            names.update(f"{base}.{a.name}" for a in node.names if a.name != "*")  # "from pkg import submodule"
     return names
+
+
+def reachable_modules(sources: Mapping[str, tuple[bytes, bool]], entry: str) -> Iterator[tuple[str, ast.AST, set[str]]]:
+    """``(module, tree, imported names)`` of every bundled module the slave module ``entry`` reaches by imports.
+
+    ``sources``: module name -> (source bytes, is a package). An import inside a function counts (it may run).
+    """
+    seen: set[str] = set()
+    todo = [entry]
+    while todo:
+        module = todo.pop()
+        if module in seen or module not in sources:
+            continue
+        seen.add(module)
+        text, is_package = sources[module]
+        tree = ast.parse(text, module)
+        names = imported_names(tree, module, is_package)
+        for name in names:
+            parts = name.split(".")
+            todo.extend(".".join(parts[: i + 1]) for i in range(len(parts)))
+        yield module, tree, names
 
 
 def imports_from_entries(entries: Mapping[str, bytes]) -> set[str]:
@@ -151,21 +172,12 @@ def imports_from_entries(entries: Mapping[str, bytes]) -> set[str]:
     }
     entry = entries["resources/slavemodule.txt"].decode().strip()
     bundled_tops = {m.split(".")[0] for m in sources}
-    external: set[str] = set()
-    seen: set[str] = set()
-    todo = [entry]
-    while todo:
-        module = todo.pop()
-        if module in seen or module not in sources:
-            continue
-        seen.add(module)
-        text, is_package = sources[module]
-        for name in imported_names(ast.parse(text), module, is_package):
-            parts = name.split(".")
-            if parts[0] not in bundled_tops:
-                external.add(parts[0])
-            todo.extend(".".join(parts[: i + 1]) for i in range(len(parts)))
-    return external
+    return {
+        name.split(".")[0]
+        for _, _, names in reachable_modules(sources, entry)
+        for name in names
+        if name.split(".")[0] not in bundled_tops
+    }
 
 
 def third_party(modules: Iterable[str]) -> set[str]:
