@@ -183,7 +183,6 @@ class FmuModel:
         self.interface = _choose_interface(md, label, interface)
         part = md.coSimulation if self.interface == "CoSimulation" else md.modelExchange
         self.model_identifier = part.modelIdentifier
-        _check_model_identifier(self.model_identifier, label)
         # a Model Exchange FMU is integrated by the master between any two communication points
         self.can_handle_variable_step = self.interface == "ModelExchange" or bool(
             md.coSimulation.canHandleVariableCommunicationStepSize
@@ -200,8 +199,15 @@ class FmuModel:
         _check_aliases(self.variables, self.dependencies, label)
         self._check_binary()
 
+    binary_dir = fmpy.platform  # the platform folder under binaries/ (FMI 3.0: the platform tuple)
+
+    def binary_path(self) -> Path:
+        """The unpacked binary this platform loads (the FMU must be extracted)."""
+        return self.unzipdir / "binaries" / self.binary_dir / (self.model_identifier + fmpy.sharedLibraryExtension)
+
     def _check_binary(self) -> None:
-        want = f"binaries/{fmpy.platform}/{self.model_identifier}{fmpy.sharedLibraryExtension}"
+        _check_model_identifier(self.model_identifier, self.label)
+        want = f"binaries/{self.binary_dir}/{self.model_identifier}{fmpy.sharedLibraryExtension}"
         with archive.open_archive(self.path, self.label, self.limits) as zf:
             names = zf.namelist()
         if want not in names:
@@ -359,22 +365,7 @@ class FmuInstance:
     """
 
     def __init__(self, model: FmuModel, name: str):
-        if model.unzipdir is None:
-            raise RuntimeError("extract the FMU before instantiating it")
-        self.model = model
-        self.name = name
-        self.last_message = ""
-        self._last_status = 0
-        self.logged_error = False  # the FMU logged an fmi2Error/fmi2Fatal message since instantiation
-        self.failed = False
-        self.fatal = False
-        self.instantiated = False
-        self.terminated = False
-        binary = model.unzipdir / "binaries" / fmpy.platform / (model.model_identifier + fmpy.sharedLibraryExtension)
-        if not (_inside(model.unzipdir, binary) and binary.is_file()):
-            raise SspError(
-                f"{name}: the FMU binary of {model.label} does not resolve to a file inside the FMU; refused"
-            )
+        self._begin(model, name)
         try:
             self.fmu = self._load(model, name)
         except Exception as exc:
@@ -383,6 +374,28 @@ class FmuInstance:
         self._env = next(_ENV_IDS)
         _LIVE[self._env] = self
         self._callbacks = self._make_callbacks()
+
+    def _begin(self, model: FmuModel, name: str) -> None:
+        """The state every edition's instance starts with; refuses a binary that resolves outside the FMU."""
+        if model.unzipdir is None:
+            raise RuntimeError("extract the FMU before instantiating it")
+        self.model = model
+        self.name = name
+        self._reset_messages()
+        self.failed = False
+        self.fatal = False
+        self.instantiated = False
+        self.terminated = False
+        binary = model.binary_path()
+        if not (_inside(model.unzipdir, binary) and binary.is_file()):
+            raise SspError(
+                f"{name}: the FMU binary of {model.label} does not resolve to a file inside the FMU; refused"
+            )
+
+    def _reset_messages(self) -> None:
+        self.last_message = ""
+        self._last_status = 0
+        self.logged_error = False  # the FMU logged an fmi2Error/fmi2Fatal message since instantiation
 
     def _load(self, model: FmuModel, name: str):
         """The fmpy object of the FMU's binary (a hook: :mod:`orchestrator.modelexchange` loads an FMU2Model)."""
@@ -458,7 +471,7 @@ class FmuInstance:
         return reached.value if status == 0 else math.nan
 
     def instantiate(self) -> None:
-        self.last_message, self._last_status, self.logged_error = "", 0, False
+        self._reset_messages()
         try:
             self.fmu.instantiate(loggingOn=True, callbacks=self._callbacks)
         except Exception:
@@ -470,7 +483,7 @@ class FmuInstance:
         self.failed = False
 
     def reset(self) -> None:
-        self.last_message, self._last_status, self.logged_error = "", 0, False
+        self._reset_messages()
         self.check("fmi2Reset", self.raw["fmi2Reset"](self.fmu.component), None)
         self.terminated = False
 

@@ -95,6 +95,7 @@ class Fmi3Model(FmuModel):
     """An FMI 3.0 co-simulation FMU file: the interface of :class:`~orchestrator.fmi.FmuModel`."""
 
     fmi_version = "3.0"
+    binary_dir = fmpy.platform_tuple  # FMI 3.0 names platforms by tuple: binaries/x86_64-linux/
     instance_class: type  # Fmi3Instance, set below
 
     def __init__(
@@ -130,17 +131,6 @@ class Fmi3Model(FmuModel):
             deps = unknown.dependencies
             self.dependencies[unknown.variable.name] = None if deps is None else tuple(d.name for d in deps)
         self._check_binary()
-
-    def _check_binary(self) -> None:
-        want = f"binaries/{fmpy.platform_tuple}/{self.model_identifier}{fmpy.sharedLibraryExtension}"
-        with archive.open_archive(self.path, self.label, self.limits) as zf:
-            names = zf.namelist()
-        if want not in names:
-            have = sorted({n.split("/")[1] for n in names if n.startswith("binaries/") and n.count("/") >= 2})
-            raise SspError(
-                f"{self.label}: no binary for this platform ({want}); the FMU has: "
-                f"{', '.join(have) or 'no binaries'} (source-code FMUs must be compiled first)"
-            )
 
 
 def _read_model_description3(path: Path, label: str, limits):
@@ -255,17 +245,7 @@ class Fmi3Instance(FmuInstance):
     """
 
     def __init__(self, model: Fmi3Model, name: str):
-        if model.unzipdir is None:
-            raise RuntimeError("extract the FMU before instantiating it")
-        self.model = model
-        self.name = name
-        self.last_message = ""
-        self._last_status = 0
-        self.logged_error = False
-        self.failed = False
-        self.fatal = False
-        self.instantiated = False
-        self.terminated = False
+        self._begin(model, name)
         try:
             self.fmu = FMU3Slave(
                 guid=model.guid,
@@ -291,7 +271,7 @@ class Fmi3Instance(FmuInstance):
         return self._terminated_at
 
     def instantiate(self) -> None:
-        self.last_message, self._last_status, self.logged_error = "", 0, False
+        self._reset_messages()
         f = self.fmu._functions["fmi3InstantiateCoSimulation"]
         resources = str(self.model.unzipdir / "resources") + "/"
         component = f(
