@@ -125,8 +125,8 @@ class CampaignFolder:
             self._remove_own()
         try:
             self.path.mkdir(parents=True, exist_ok=True)
-            _write_atomic(self.spec_path, spec.to_json())
-            _write_atomic(self.samples_path, design_csv(spec))
+            write_atomic(self.spec_path, spec.to_json())
+            write_atomic(self.samples_path, design_csv(spec))
         except OSError as exc:
             raise CampaignError(f"{self.path}: cannot write the campaign folder ({exc.strerror})") from None
 
@@ -243,10 +243,10 @@ class CampaignFolder:
                 [r.run_id, r.sample, r.variant, *(values.get(p) for p in params), rec["status"], rec["error"]]
                 + [m.get(k) for k in metrics]
             )
-        _write_atomic(self.table_path, _csv_text(columns, rows))
+        write_atomic(self.table_path, _csv_text(columns, rows))
         timing_cols = ["run_id", "status", "wall_time", "cpu_time", "worker"]
         timings = [[records[r.run_id].get(c, "") if c != "run_id" else r.run_id for c in timing_cols] for r in done]
-        _write_atomic(self.timings_path, _csv_text(timing_cols, timings))
+        write_atomic(self.timings_path, _csv_text(timing_cols, timings))
         write_parquet(self.parquet_path, columns, rows)
         return columns
 
@@ -272,7 +272,7 @@ def _write_error(path: Path, exc: OSError, journal: Path) -> CampaignError:
     )
 
 
-def _write_atomic(path: Path, text: str) -> None:
+def write_atomic(path: Path, text: str) -> None:
     """Write ``path`` under a temporary name, then rename; on failure remove the temporary file (CampaignError)."""
     tmp = path.with_name(path.name + ".tmp")
     try:

@@ -28,7 +28,6 @@ import io
 import itertools
 import json
 import math
-import os
 from collections.abc import Iterable, Sequence
 from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
@@ -38,7 +37,7 @@ import numpy as np
 from campaigns.errors import CampaignError
 from campaigns.run import make_executor, prepare_spec
 from campaigns.spec import CampaignSpec, Distribution
-from campaigns.store import CampaignFolder
+from campaigns.store import CampaignFolder, write_atomic
 from campaigns.worker import RunTask, WorkerConfig
 
 SEARCH_FORMAT = 1
@@ -324,7 +323,7 @@ def _open(output_dir: str | Path, spec: SearchSpec, options: SearchOptions) -> C
                     )
                 for name in ("search.json", "journal.jsonl", "evaluations.csv", "worst.json"):
                     (folder.path / name).unlink(missing_ok=True)
-            _write_atomic(path, spec.to_json())
+            write_atomic(path, spec.to_json())
     except BaseException:
         folder.unlock()
         raise
@@ -369,7 +368,7 @@ def run_worstcase(
     if options.compare:
         _compare(result, Path(options.compare), spec, options.compare_variant)
     result.folder = folder.path
-    _write_atomic(folder.path / "worst.json", result.to_json())
+    write_atomic(folder.path / "worst.json", result.to_json())
     return result
 
 
@@ -434,17 +433,7 @@ def _write_table(folder: CampaignFolder, spec: SearchSpec, records: dict[int, di
                 repr(r.get("wall_time", 0.0)),
             ]
         )
-    _write_atomic(folder.path / "evaluations.csv", buf.getvalue())
-
-
-def _write_atomic(path: Path, text: str) -> None:
-    tmp = path.with_name(path.name + ".tmp")
-    try:
-        tmp.write_text(text)
-        os.replace(tmp, path)
-    except OSError as exc:
-        tmp.unlink(missing_ok=True)
-        raise CampaignError(f"{path}: cannot write ({exc.strerror})") from None
+    write_atomic(folder.path / "evaluations.csv", buf.getvalue())
 
 
 def as_array(x: dict[str, float], names: Sequence[str]) -> np.ndarray:

@@ -50,7 +50,7 @@ def test_a_failed_write_removes_its_temporary_file_and_names_the_journal(tmp_pat
     monkeypatch.setattr(store.os, "replace", full)
     with pytest.raises(CampaignError, match=r"runs\.csv: cannot write \(No space left on device\); every finished "
                        r"run is in .*journal\.jsonl: free some space and continue with --resume"):  # fmt: skip
-        store._write_atomic(tmp_path / "runs.csv", "a,b\n")
+        store.write_atomic(tmp_path / "runs.csv", "a,b\n")
     assert list(tmp_path.iterdir()) == []
 
 
