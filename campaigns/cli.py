@@ -123,6 +123,28 @@ def _execution_arguments(e) -> None:
         metavar="S",
         help="attitude sampling kept for the envelope plot (default 0.02; 0: none)",
     )
+    add_checkpoint_arguments(e)
+
+
+def add_checkpoint_arguments(g) -> None:
+    """``--checkpoint-time`` and ``--no-checkpoint`` (also ``cosim worstcase`` and ``cosim robustness``)."""
+    g.add_argument(
+        "--checkpoint-time",
+        type=positive_number,
+        metavar="S",
+        help="run the prefix every run shares once, up to this time, and start each run from it; you vouch that "
+        "the varied parameters act only later (default: derived from what the FMUs declare, where they do)",
+    )
+    g.add_argument(
+        "--no-checkpoint", action="store_true", help="run every run from the start (the results are the same)"
+    )
+
+
+def checkpoint_choice(args):
+    """The :class:`~campaigns.checkpoint.CheckpointChoice` of the options above."""
+    from .checkpoint import CheckpointChoice
+
+    return CheckpointChoice(enabled=not args.no_checkpoint, time=args.checkpoint_time)
 
 
 def _summary_arguments(s) -> None:
@@ -262,6 +284,8 @@ def _check_usage(args) -> str | None:
         return "--retry-failed goes with --resume"
     if args.envelope_interval < 0:
         return "--envelope-interval must be >= 0"
+    if args.no_checkpoint and args.checkpoint_time is not None:
+        return "--checkpoint-time and --no-checkpoint exclude each other"
     return None
 
 
@@ -287,6 +311,7 @@ def cmd_campaign(args) -> int:
         focus=tuple(args.plot_metric),
         plots=not args.no_plots,
         progress=bar,
+        checkpoint=checkpoint_choice(args),
     )
     try:
         res = run_campaign(args.ssp, spec, folder, options)
@@ -322,6 +347,8 @@ def _report(res, requires) -> None:
     if res.ran:
         rate = res.ran / res.wall_time * 60 if res.wall_time > 0 else 0.0
         print(f"ok: {done}; {res.ran} made in {res.wall_time:.1f} s on {res.executor} ({rate:.1f} runs/min)")
+        if res.checkpoint:
+            print(res.checkpoint)
     else:
         print(f"ok: {done}; nothing left to run")
     print(f"table: {res.table}" + (f" (+ {res.parquet.name})" if res.parquet else ""))

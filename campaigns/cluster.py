@@ -10,6 +10,12 @@ filesystem.
 Each worker process keeps one :class:`~campaigns.worker.Runner` (the SSP loaded, FMU instances reused) in
 a module global, keyed by the configuration; a worker plugin closes it when the worker shuts down. Timeouts are
 the Runner's cooperative ones (checked between steps); a run hung inside one FMU call holds its worker.
+
+A plain :meth:`DaskExecutor.map` connects (starts the LocalCluster), scatters the SSP and disconnects at its end.
+Inside a session (``with executor:``, as :class:`~campaigns.executor.LocalExecutor`) the client, the cluster and
+the scattered configuration outlive each ``map`` (so do the workers' Runners and checkpoints); the SSP is scattered
+again only for another configuration or after a worker died (its copy may be gone). A ``map`` that ends early
+cancels its runs and disconnects, as before.
 """
 
 from __future__ import annotations
@@ -36,6 +42,7 @@ _CACHED: dict[tuple, Runner] = {}
 # A worker started with several threads would run two tasks on one Runner at once: serialize them (the FMUs'
 # Python code holds the GIL anyway, so threads would not run in parallel); start workers with --nthreads 1.
 _LOCK = threading.Lock()
+_DIED = "Dask worker died during this run"
 
 
 def close_cached() -> None:
@@ -99,6 +106,9 @@ class DaskExecutor:
         self.scheduler = scheduler
         self.jobs = max(1, jobs or default_jobs())
         self.label = f"Dask LocalCluster ({self.jobs} workers)" if scheduler == "local" else f"Dask at {scheduler}"
+        self._session = False
+        self._client = self._cluster = self._scratch = None
+        self._scattered: tuple | None = None  # (the WorkerConfig, the future of its upload on the workers)
 
     def _connect(self, scratch: str):
         if self.scheduler == "local":
@@ -121,38 +131,75 @@ class DaskExecutor:
         except (OSError, TimeoutError) as exc:
             raise CampaignError(f"cannot reach the Dask scheduler at {self.scheduler}: {one_line(exc)}") from None
 
+    def open(self) -> DaskExecutor:
+        """Start a session: the first ``map`` connects, the connection lasts until :meth:`close`."""
+        self._session = True
+        return self
+
+    def close(self) -> None:
+        """End the session: close the client and the LocalCluster, remove the scratch folder."""
+        self._session = False
+        self._disconnect()
+
+    def __enter__(self) -> DaskExecutor:
+        return self.open()
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    def _disconnect(self) -> None:
+        client, cluster, scratch = self._client, self._cluster, self._scratch
+        self._client = self._cluster = self._scratch = None
+        self._scattered = None
+        if client is not None:
+            client.close()
+        if cluster is not None:
+            cluster.close()
+        if scratch is not None:
+            shutil.rmtree(scratch, ignore_errors=True)
+
+    def _scatter(self, config: WorkerConfig):
+        """``(client, future of the configuration on every worker)``, connecting and scattering when needed."""
+        if self._client is None:
+            self._scratch = tempfile.mkdtemp(prefix="cosim-dask-")
+            self._client, self._cluster = self._connect(self._scratch)
+            self._client.register_plugin(CloseRunners())
+        if self._scattered is None or self._scattered[0] != config:
+            path = Path(config.ssp)
+            upload = replace(config, ssp_bytes=path.read_bytes()) if path.is_file() else config
+            [cfg] = self._client.scatter([upload], broadcast=True)
+            self._scattered = (config, cfg)
+        return self._client, self._scattered[1]
+
     def map(self, config: WorkerConfig, tasks: Sequence[RunTask]) -> Iterator[dict]:
+        """Run ``tasks``; yield one result dict per task in completion order."""
         if not tasks:
             return
-        path = Path(config.ssp)
-        upload = replace(config, ssp_bytes=path.read_bytes()) if path.is_file() else config
-        scratch = tempfile.mkdtemp(prefix="cosim-dask-")
-        client = cluster = None
         futures: dict = {}
+        answered = False
         try:
-            client, cluster = self._connect(scratch)
-            client.register_plugin(CloseRunners())
-            [cfg] = client.scatter([upload], broadcast=True)
+            client, cfg = self._scatter(config)
             token = uuid.uuid4().hex[:8]
             for t in tasks:
                 futures[client.submit(run_cached, cfg, t, key=f"cosim-run-{token}-{t.run_id}", pure=False)] = t
             for fut in as_completed(list(futures)):
-                yield self._outcome(fut, futures.pop(fut))
+                out = self._outcome(fut, futures.pop(fut))
+                if out["status"] == "failed" and out["error"].startswith(_DIED):
+                    self._scattered = None  # the dead worker's copy of the SSP may have been the only one
+                yield out
+            answered = True
         finally:
-            if client is not None:
-                if futures:
-                    client.cancel(list(futures))
-                client.close()
-            if cluster is not None:
-                cluster.close()
-            shutil.rmtree(scratch, ignore_errors=True)
+            if futures and self._client is not None:
+                self._client.cancel(list(futures))
+            if not self._session or not answered:
+                self._disconnect()
 
     @staticmethod
     def _outcome(fut, task: RunTask) -> dict:
         try:
             out = fut.result()
         except KilledWorker as exc:
-            return result(task.run_id, "failed", f"Dask worker died during this run: {one_line(exc)}")
+            return result(task.run_id, "failed", f"{_DIED}: {one_line(exc)}")
         except (OSError, TimeoutError) as exc:
             raise CampaignError(f"lost the Dask cluster: {one_line(exc)}; continue with --resume") from None
         if "init_error" in out:

@@ -7,6 +7,12 @@
   reported as ``failed`` or ``timeout``.
   Workers put their temporary files (the unpacked SSP) in one scratch folder that the parent removes at the end,
   so that a killed worker leaves nothing behind.
+  A plain :meth:`~LocalExecutor.map` starts its workers and stops them at its end. Inside a *session*
+  (``with executor:``, or :meth:`~LocalExecutor.open` and :meth:`~LocalExecutor.close`) the workers outlive each
+  ``map`` for the same :class:`~campaigns.worker.WorkerConfig`: their loaded SSP, FMU instances and checkpoints
+  serve every batch, so a caller mapping many small batches (the worst-case search: one per generation) pays the
+  start-up once. A ``map`` that ends early (Ctrl-C, an error, its consumer stopping) stops every worker as
+  before; the next one starts fresh.
 * :class:`~campaigns.cluster.DaskExecutor`: the same tasks on a Dask distributed cluster. Which of the two runs a
   campaign is :func:`campaigns.run.make_executor`'s choice: this module does not know Dask (no import cycle).
 """
@@ -113,35 +119,97 @@ class _Worker:
         return f"exit code {code}"
 
 
+class _Pool:
+    """The worker processes of one :class:`WorkerConfig` and the scratch folder they share."""
+
+    def __init__(self, config: WorkerConfig):
+        self.ctx = mp.get_context("spawn")  # no fork of a parent holding threads (tqdm, logging) and ctypes state
+        self.config = config
+        self.scratch = tempfile.mkdtemp(prefix="cosim-campaign-")
+        self.workers: list[_Worker] = []
+
+    def grow(self, n: int) -> None:
+        """Start workers until there are ``n``."""
+        while len(self.workers) < n:
+            self.workers.append(_Worker(self.ctx, self.config, self.scratch))
+
+    def replace(self, i: int) -> None:
+        self.workers[i].stop()
+        self.workers[i] = _Worker(self.ctx, self.config, self.scratch)
+
+    def close(self) -> None:
+        for w in self.workers:
+            w.stop()
+        self.workers.clear()
+        shutil.rmtree(self.scratch, ignore_errors=True)
+
+
 class LocalExecutor:
-    """``jobs`` local worker processes (see the module docstring)."""
+    """``jobs`` local worker processes (see the module docstring); a context manager keeps them across ``map``."""
 
     def __init__(self, jobs: int | None = None):
         self.jobs = max(1, jobs or default_jobs())
         self.label = f"{self.jobs} local worker{'s' if self.jobs > 1 else ''}"
+        self._session = False
+        self._pool: _Pool | None = None
+
+    def open(self) -> LocalExecutor:
+        """Start a session: workers started by ``map`` stay alive until :meth:`close` (started lazily)."""
+        self._session = True
+        return self
+
+    def close(self) -> None:
+        """End the session: stop the workers, remove their scratch folder."""
+        self._session = False
+        self._discard()
+
+    def __enter__(self) -> LocalExecutor:
+        return self.open()
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    def _discard(self) -> None:
+        if self._pool is not None:
+            pool, self._pool = self._pool, None
+            pool.close()
+
+    def _pool_for(self, config: WorkerConfig) -> _Pool:
+        """The session's pool when it serves ``config``; a new one otherwise."""
+        if not self._session:
+            return _Pool(config)
+        if self._pool is not None and self._pool.config != config:
+            self._discard()  # another configuration needs other Runners
+        if self._pool is None:
+            self._pool = _Pool(config)
+        return self._pool
 
     def map(self, config: WorkerConfig, tasks: Sequence[RunTask]) -> Iterator[dict]:
+        """Run ``tasks``; yield one result dict per task in completion order."""
         pending = deque(tasks)
         if not pending:
             return
-        ctx = mp.get_context("spawn")  # no fork of a parent holding threads (tqdm, logging) and ctypes state
-        scratch = tempfile.mkdtemp(prefix="cosim-campaign-")
-        workers: list[_Worker] = []
+        pool = self._pool_for(config)
+        answered = False
         try:
-            workers += [_Worker(ctx, config, scratch) for _ in range(min(self.jobs, len(pending)))]
-            yield from self._loop(ctx, config, scratch, workers, pending)
+            pool.grow(min(self.jobs, len(pending)))
+            yield from self._loop(pool, pending)
+            answered = True
         finally:
-            for w in workers:
-                w.stop()
-            shutil.rmtree(scratch, ignore_errors=True)
+            if not self._session:
+                pool.close()
+            elif not answered:  # busy workers would answer runs nobody waits for: start afresh next time
+                self._discard()
 
-    def _loop(self, ctx, config: WorkerConfig, scratch: str, workers: list[_Worker], pending: deque):
+    def _loop(self, pool: _Pool, pending: deque) -> Iterator[dict]:
         """Hand out tasks, collect results, replace dead or silent workers, until every task is answered."""
+        config, workers = pool.config, pool.workers
         limit = hard_timeout(config.timeout)
         init_failures = 0
         while pending or any(w.task is not None for w in workers):
             for w in workers:
-                if w.ready and not w.retiring and w.task is None and pending:
+                # is_alive: a worker that died idle (between two maps of a session) must not be handed a run
+                if w.ready and not w.retiring and w.task is None and pending and w.proc.is_alive():
                     w.give(pending.popleft())
             ready = set(wait([w.conn for w in workers] + [w.proc.sentinel for w in workers], timeout=1.0))
             for i, w in enumerate(workers):
@@ -157,8 +225,7 @@ class LocalExecutor:
                 init_failures += not w.ready
                 if init_failures >= _INIT_FAILURES:
                     raise CampaignError(f"worker processes die while loading {config.ssp} ({w.describe_exit()})")
-                w.stop()
-                workers[i] = _Worker(ctx, config, scratch)
+                pool.replace(i)
 
     @staticmethod
     def _service(w: _Worker, ready: set) -> tuple[list[dict], bool]:

@@ -34,6 +34,8 @@ from typing import Protocol
 
 from orchestrator import ValidationError, load_ssp, make_grid, parameter_layers
 
+from .checkpoint import AUTO as AUTO_CHECKPOINT
+from .checkpoint import CheckpointChoice, checkpoint_for
 from .errors import CampaignError
 from .executor import LocalExecutor
 from .metrics import AUTO, check_metric_names, choose_plugin, load_plugin
@@ -82,6 +84,9 @@ class CampaignOptions:
     plots : bool
         Write the PNG figures.
     progress : Progress, optional
+    checkpoint : CheckpointChoice
+        Start each run from its variant's checkpoint where the FMUs say the sampled parameters act only later
+        (default), at a time the user gives, or never (:mod:`campaigns.checkpoint`; the results are the same).
     """
 
     jobs: int | None = None
@@ -96,6 +101,7 @@ class CampaignOptions:
     focus: tuple[str, ...] = ()
     plots: bool = True
     progress: Progress | None = None
+    checkpoint: CheckpointChoice = AUTO_CHECKPOINT
 
 
 @dataclass
@@ -113,6 +119,7 @@ class CampaignResult:
     summary: Summary | None = None
     parquet: Path | None = None
     statuses: dict[int, str] = field(default_factory=dict)
+    checkpoint: str = ""  # one line: where the runs started from a checkpoint, or why not
 
     @property
     def complete(self) -> bool:
@@ -136,7 +143,9 @@ def make_executor(scheduler: str | None, jobs: int | None):
     """``None``: local worker processes; ``"local"`` or an address: Dask (:mod:`campaigns.cluster`).
 
     The factory lives here, above both executors, so that neither imports the other; Dask is imported only when
-    asked for (the ``cluster`` extra is optional).
+    asked for (the ``cluster`` extra is optional). Both are context managers: ``with executor:`` is a session whose
+    workers outlive each ``map`` (for a caller mapping many batches, as the worst-case search); a campaign makes
+    one ``map`` and needs none.
     """
     if scheduler is None:
         return LocalExecutor(jobs)
@@ -201,6 +210,15 @@ def _journal_record(out: dict, run: RunSpec) -> dict:
     }
 
 
+def campaign_checkpoint(ssp: str | Path, spec: CampaignSpec, choice: CheckpointChoice = AUTO_CHECKPOINT):
+    """``(CheckpointPlan or None, one line)`` of a resolved campaign: the sampled parameters set after the
+    checkpoint, one checkpoint per variant (:mod:`campaigns.checkpoint`)."""
+    groups = [{**dict(spec.params), **dict(v.params)} for v in spec.variants]
+    return checkpoint_for(
+        ssp, load_sets(spec.parameter_sets), spec.sampled_names, groups, spec.stop_time, spec.step, choice
+    )
+
+
 def _worker_config(ssp: str | Path, spec: CampaignSpec, folder: CampaignFolder, options: CampaignOptions):
     if options.series:
         folder.series_dir.mkdir(exist_ok=True)
@@ -241,21 +259,24 @@ def run_campaign(
     if options.resume and spec.metrics == AUTO:
         spec = replace(spec, metrics=CampaignFolder(output_dir).stored_metrics() or AUTO)
     spec = prepare_spec(ssp, spec, _metrics_used(options))
+    checkpoint = campaign_checkpoint(ssp, spec, options.checkpoint)  # a refused --checkpoint-time writes nothing
     executor = make_executor(options.scheduler, options.jobs)  # before any file: a bad --scheduler writes nothing
     folder = _open_folder(output_dir, spec, options)  # locked: a second process working here is refused
     try:
-        return _run_locked(spec, folder, executor, ssp, options)
+        return _run_locked(spec, folder, executor, ssp, options, checkpoint)
     finally:
         folder.unlock()
 
 
-def _run_locked(spec: CampaignSpec, folder: CampaignFolder, executor, ssp, options: CampaignOptions) -> CampaignResult:
-    """The body of :func:`run_campaign`, with the folder locked."""
+def _run_locked(
+    spec: CampaignSpec, folder: CampaignFolder, executor, ssp, options: CampaignOptions, checkpoint: tuple
+) -> CampaignResult:
+    """The body of :func:`run_campaign`, with the folder locked; ``checkpoint``: :func:`campaign_checkpoint`."""
     runs = spec.runs()
     by_id = {r.run_id: r for r in runs}
     records = folder.read_journal()
     todo = [r for r in runs if not _finished(records.get(r.run_id), options.retry_failed)]
-    config = _worker_config(ssp, spec, folder, options)
+    config = replace(_worker_config(ssp, spec, folder, options), checkpoint=checkpoint[0])
     progress = options.progress
     if progress is not None:
         progress.start(len(runs), len(runs) - len(todo), Counter(r["status"] for r in records.values()))
@@ -285,6 +306,7 @@ def _run_locked(spec: CampaignSpec, folder: CampaignFolder, executor, ssp, optio
         executor=executor.label,
         parquet=folder.parquet_path if folder.parquet_path.is_file() else None,
         statuses={i: rec["status"] for i, rec in records.items()},
+        checkpoint=checkpoint[1],
     )
     if res.complete:
         res.summary = _summarize(folder, spec, runs, records, options)

@@ -2,7 +2,9 @@
 
 The same :class:`Runner` serves local worker processes (:mod:`campaigns.executor`) and Dask workers
 (:func:`campaigns.cluster.run_cached`: one Runner per worker process, kept in a module global). The FMU
-instances are created once and reused through ``fmi2Reset`` (the orchestrator re-creates them after a failed run).
+instances are created once and reused through ``fmi2Reset`` (the orchestrator re-creates them after a failed run);
+with a checkpoint (:mod:`campaigns.checkpoint`) each run instead starts from its variant's saved prefix, set into
+the instances the last run left in step mode.
 Metrics are computed here by the campaign's plug-in (:mod:`campaigns.metrics`), so only a dict of floats and a
 decimated attitude (a few kB) travel back.
 """
@@ -20,14 +22,16 @@ from pathlib import Path
 
 import numpy as np
 
-from orchestrator import CosimError, RunOptions, Simulation, SimulationError, load_ssp
+from orchestrator import Checkpoint, CosimError, RunOptions, Simulation, SimulationError, load_ssp, save_checkpoint
 
+from .checkpoint import CheckpointPlan, group_key
 from .metrics import AUTO, choose_plugin, load_plugin
 
 # Kept per run for the envelope plot when the SSP has these outputs (an aircraft's attitude and its commands);
 # other SSPs get no envelope.
 ATTITUDE = ("plant.phi", "plant.theta", "plant.psi", "command.phi_ref", "command.theta_ref", "command.psi_ref")
 _GENERIC = "Fatal py exception encountered"  # pythonfmu's line after any exception in an FMU hook
+_CHECKPOINTS_KEPT = 8  # per worker (one per variant; about 1 MB each for 5 s of models.ssp)
 
 
 @dataclass(frozen=True)
@@ -59,6 +63,8 @@ class WorkerConfig:
         The SSP itself, sent to workers that do not share a filesystem (Dask).
     metrics : str
         The metrics plug-in (:func:`campaigns.metrics.load_plugin` name; ``auto``: chosen for the loaded SSP).
+    checkpoint : CheckpointPlan, optional
+        Start every run from its variant's checkpoint (:mod:`campaigns.checkpoint`); None: from t0.
     """
 
     ssp: str
@@ -73,6 +79,7 @@ class WorkerConfig:
     recycle_after: int = 200
     ssp_bytes: bytes | None = field(default=None, repr=False)
     metrics: str = AUTO
+    checkpoint: CheckpointPlan | None = None
 
     def key(self) -> tuple:
         """Everything that makes two configurations need different Runners."""
@@ -87,6 +94,7 @@ class WorkerConfig:
             self.envelope_interval,
             self.ssp if self.ssp_bytes is None else None,
             self.metrics,
+            self.checkpoint,
         )
 
 
@@ -169,6 +177,7 @@ class Runner:
         self.sim = Simulation(self.system, self.options)
         self.failed_runs = 0
         self.components = sorted((c.name for c in self.system.components), key=len, reverse=True)
+        self.checkpoints: dict[tuple, Checkpoint] = {}  # group_key -> its checkpoint, saved on first use
 
     def close(self) -> None:
         self.sim.close()
@@ -198,12 +207,11 @@ class Runner:
         cfg = self.config
         series = Path(cfg.series_dir) / f"{task.run_id:06d}.csv" if cfg.series_dir else None
         params = {**dict(cfg.fixed), **task.params}
+        variables = None if series else self.options.variables
         try:
+            cp = self._checkpoint(params, variables)
             data = self.sim.run(
-                params=params,
-                output=series,
-                variables=None if series else self.options.variables,
-                progress=_deadline(cfg.timeout),
+                params=params, output=series, variables=variables, progress=_deadline(cfg.timeout), checkpoint=cp
             )
         except RunTimeout as exc:
             return result(task.run_id, "timeout", str(exc))
@@ -216,6 +224,24 @@ class Runner:
         except (KeyError, ValueError, ArithmeticError) as exc:
             return result(task.run_id, "failed", f"metrics: {one_line(exc)}")
         return result(task.run_id, "ok", metrics=metrics, attitude=self._attitude(data))
+
+    def _checkpoint(self, params: dict, variables) -> Checkpoint | None:
+        """The checkpoint this run starts from (saved now if it is the first of its group), or None."""
+        plan = self.config.checkpoint
+        if plan is None:
+            return None
+        key = group_key(params, plan)
+        cp = self.checkpoints.get(key)
+        if cp is None:
+            base = {k: v for k, v in params.items() if k not in plan.late}
+            cp = save_checkpoint(
+                self.sim, plan.time, params=base, trusted=plan.trusted, variables=variables,
+                progress=_deadline(self.config.timeout),
+            )  # fmt: skip
+            if len(self.checkpoints) >= _CHECKPOINTS_KEPT:
+                self.checkpoints.pop(next(iter(self.checkpoints)))
+            self.checkpoints[key] = cp
+        return cp
 
     def _explain(self, exc: SimulationError) -> str:
         """The error, with the FMU's own first complaint rather than pythonfmu's generic 'Fatal py exception'.

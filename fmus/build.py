@@ -42,6 +42,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from xml.etree import ElementTree as ET
 
+from fmus.compile import NO_COMPILE, CompileError, compile_core, toolchain_problem
 from fmus.elfpatch import disable_pythonfmu_exit_hook
 from fmus.selfload import SelfLoadError, make_self_loading_entries
 from orchestrator import CosimError
@@ -281,6 +282,38 @@ def _write_model_structure(root: ET.Element, variables: Sequence, index_of: dict
         ET.SubElement(init, "Unknown", {"index": str(index_of[v.name])})
 
 
+CHECKPOINT_TOOL = "ifntsm-cosim.checkpoint"  # orchestrator.checkpoint.TOOL: the orchestrator reads this annotation
+
+
+def add_acts_from(xml: bytes, acts_from: dict[str, Sequence[str]] | None) -> bytes:
+    """Declare in the modelDescription which tunable parameters act only from the time a parameter holds.
+
+    ``acts_from`` is a slave's ``ACTS_FROM``: ``{time parameter: (parameter, ...)}``. Written as a vendor
+    annotation that :mod:`orchestrator.checkpoint` reads (FMI 2.0: ``<VendorAnnotations><Tool>`` before
+    ``<ModelVariables>``; FMI 3.0: ``<Annotations><Annotation>`` at the end), ``<Checkpoint><ActsFrom
+    parameter="t" variables="a b"/></Checkpoint>``. No declaration: ``xml`` unchanged.
+    """
+    if not acts_from:
+        return xml
+    root = ET.fromstring(xml)
+    body = ET.Element("Checkpoint")
+    for param, names in acts_from.items():
+        ET.SubElement(body, "ActsFrom", parameter=param, variables=" ".join(names))
+    if root.get("fmiVersion", "").startswith("3"):
+        holder = root.find("Annotations")
+        if holder is None:
+            holder = ET.SubElement(root, "Annotations")
+        ET.SubElement(holder, "Annotation", type=CHECKPOINT_TOOL).append(body)
+    else:
+        holder = root.find("VendorAnnotations")
+        if holder is None:
+            holder = ET.Element("VendorAnnotations")
+            root.insert(list(root).index(root.find("ModelVariables")), holder)
+        ET.SubElement(holder, "Tool", name=CHECKPOINT_TOOL).append(body)
+    ET.indent(root)
+    return ET.tostring(root, encoding="UTF-8", xml_declaration=True)
+
+
 # ------------------------------------------------------------------------------------------ editions
 
 
@@ -444,7 +477,8 @@ def build_script(script: Path, dest: Path, project_files: Sequence[Path] = (), e
         )
     )
     doc = (inspect.getdoc(cls) or "").split("\n\n")[0].replace("\n", " ") or None
-    rewrite_fmu(fmu, lambda xml: edition.postprocess(xml, variables, doc), edition=edition)
+    acts = getattr(cls, "ACTS_FROM", None)
+    rewrite_fmu(fmu, lambda xml: add_acts_from(edition.postprocess(xml, variables, doc), acts), edition=edition)
     validate_built_fmu(fmu)
     return fmu
 
@@ -456,6 +490,10 @@ def build_one_here(name: str, dest: Path, edition: Edition | None = None) -> Pat
     with tempfile.TemporaryDirectory(prefix=f"stage{edition.fmi_version}_{name}_") as tmp:
         stage = Path(tmp)
         script = edition.stage(spec, stage)
+        try:  # the hot core modules compiled beside their sources (fmus.compile; none without a toolchain)
+            compile_core(spec.folder, stage / edition.package(spec))
+        except CompileError as exc:
+            raise BuildError(f"{edition.label}{name}: {exc}") from None
         fmu = build_script(script, stage / "out", [stage / edition.package(spec)], edition)
         target = dest / f"{spec.model_identifier}.fmu"
         dest.mkdir(parents=True, exist_ok=True)
@@ -477,6 +515,11 @@ def build_fmus(
         raise BuildError(f"unknown FMU(s) {unknown}; choose from {sorted(FMUS)}")
     dest = Path(dest).resolve()
     env = dict(os.environ, PYTHONPATH=str(REPO) + os.pathsep + os.environ.get("PYTHONPATH", ""))
+    problem = toolchain_problem()
+    if problem:  # said once here, not by every child: their output is only shown when they fail
+        env[NO_COMPILE] = "1"
+        if NO_COMPILE not in problem:
+            print(f"warning: {edition.label}FMUs carry pure-Python cores (not compiled): {problem}", file=sys.stderr)
     procs = {}
     errors = []
     pending = list(names)

@@ -35,6 +35,7 @@ from .slave_common import (  # noqa: F401  (re-exported: the slaves import them 
     check_finite,
     guard_hook,
     index_real_attributes,
+    offer_fast_access,
     parameter_vars,
     params_from_slave,
     pin_before_raise,
@@ -84,6 +85,9 @@ class SlaveBase(SlaveCore, FastRealAccess, _Float64Fallback, Fmi3Slave):
     (a Float64 [s]; :class:`Fmi3Edition` keeps it at the time of the outputs).
     """
 
+    _FMI_GET_HOOKS = ("get_float64", "get_real")
+    _FMI_SET_HOOKS = ("set_float64", "set_real")
+
     def __init__(self, **kwargs):
         self.time = START_TIME
         super().__init__(**kwargs)
@@ -97,6 +101,7 @@ class SlaveBase(SlaveCore, FastRealAccess, _Float64Fallback, Fmi3Slave):
             Float64(TIME, causality=Fmi3Causality.independent, variability=Fmi3Variability.continuous)
         )
         register_variables(self, variables)
+        offer_fast_access(self, SlaveBase)
 
     def _log_error(self, message: str) -> None:
         log_error(self, message)

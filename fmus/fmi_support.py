@@ -27,6 +27,7 @@ from .slave_common import (  # noqa: F401  (re-exported: the slaves import them 
     check_finite,
     guard_hook,
     index_real_attributes,
+    offer_fast_access,
     parameter_vars,
     params_from_slave,
     pin_before_raise,
@@ -76,6 +77,7 @@ class SlaveBase(SlaveCore, FastRealAccess, Fmi2Slave):
 
     def _register(self, variables: Sequence[Var]) -> None:
         register_variables(self, variables)
+        offer_fast_access(self, SlaveBase)
 
     def _log_error(self, message: str) -> None:
         log_error(self, message)

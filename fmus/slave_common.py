@@ -8,7 +8,7 @@ the builders (``fmus.build``, ``fmus.build3``) read the same list to complete th
 :class:`SlaveCore` is the FMI-free part of each binding's ``SlaveBase``: parameters initialised from the
 parameter dataclass's defaults, inputs and outputs at 0, parameters checked (every problem logged and raised at
 once) and the FMU state extended with the core's hidden state. :class:`FastRealAccess` is the batched real
-get/set both bindings use.
+get/set both bindings use; :func:`offer_fast_access` lets the FMU's self-loading shim do the same in C.
 """
 
 from __future__ import annotations
@@ -18,6 +18,8 @@ import functools
 import inspect
 import math
 import operator
+import sys
+import threading
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 
@@ -131,6 +133,39 @@ def index_real_attributes(slave, real_type: type) -> None:
     slave._fmi_get_vrs = slave._fmi_set_vrs = None  # FastRealAccess resolves requests anew
 
 
+SHIM_REGISTRY = "_selfload_slaves"  # the dict in ``sys`` that the self-loading shim creates (fmus/shim/selfload.c)
+
+
+def offer_fast_access(slave, base: type) -> None:
+    """Leave ``slave``'s Real attribute table where the FMU's self-loading shim looks for it (end of ``__init__``).
+
+    The shim (``fmus/shim/selfload.c``) then answers the host's real get/set calls from the instance dict in C,
+    without pythonfmu's per-call lists and method call, whenever :class:`FastRealAccess` would only read or write
+    that dict: it takes, under this thread's identity in ``sys._selfload_slaves`` (which only a shim creates: in any
+    other process this does nothing), the tuple ``(instance dict, names, settable, get hooks, set hooks, slave)``:
+    per value reference the attribute a get (``names``) or a set (``settable``) may use, None where it may not,
+    and the method names whose instance-level override (a slave's ``get_real`` of initialization mode) sends a
+    call back to Python. Nothing is offered when ``type(slave)`` replaces one of those methods of ``base`` (the
+    binding's ``SlaveBase``): pythonfmu then calls the slave's own.
+    """
+    registry = getattr(sys, SHIM_REGISTRY, None)
+    if type(registry) is not dict:
+        return
+    hooks = (*slave._FMI_GET_HOOKS, *slave._FMI_SET_HOOKS)
+    if any(getattr(type(slave), h, None) is not getattr(base, h, None) for h in hooks):
+        return
+    names = slave._fmi_real_names
+    settable = tuple(slave._fmi_real_settable.get(vr) for vr in range(len(names)))
+    registry[threading.get_ident()] = (
+        slave.__dict__,
+        names,
+        settable,
+        tuple(slave._FMI_GET_HOOKS),
+        tuple(slave._FMI_SET_HOOKS),
+        slave,
+    )
+
+
 class FastRealAccess:
     """Mixin (before the pythonfmu slave class) with a batched ``get_real``/``set_real`` on the instance dict.
 
@@ -144,6 +179,9 @@ class FastRealAccess:
 
     _fmi_get_vrs = _fmi_set_vrs = None  # the last request (the host's list) and what it resolved to
     _fmi_getter = _fmi_set_names = None
+    # the methods a host's real get / set reaches (pythonfmu3's get_float64 calls get_real): see offer_fast_access
+    _FMI_GET_HOOKS: tuple[str, ...] = ("get_real",)
+    _FMI_SET_HOOKS: tuple[str, ...] = ("set_real",)
 
     def get_real(self, vrs):
         if vrs != self._fmi_get_vrs:

@@ -17,7 +17,8 @@ Layers: :mod:`~orchestrator.archive` and :mod:`~orchestrator.xmlsafe` (safe unpa
 :mod:`~orchestrator.ssp` (SSD/SSV/SSM reader), :mod:`~orchestrator.fmi` (FMUs and instances),
 :mod:`~orchestrator.system`, :mod:`~orchestrator.check`, :mod:`~orchestrator.params` (the flattened, validated
 system), :mod:`~orchestrator.stepping` (time grid, signal guard), :mod:`~orchestrator.order` and
-:mod:`~orchestrator.master` (algorithms), :mod:`~orchestrator.results`; one FMU on its own:
+:mod:`~orchestrator.master` (algorithms), :mod:`~orchestrator.checkpoint` (a whole simulation's state at one step,
+to start runs from), :mod:`~orchestrator.results`; one FMU on its own:
 :mod:`~orchestrator.tables` (inputs), :mod:`~orchestrator.runstate` and :mod:`~orchestrator.runner` (the
 runner), :mod:`~orchestrator.testing` (the pytest harness); :mod:`~orchestrator.reference` (FMU reference
 pages). On top, the Face: the :mod:`~orchestrator.cli` package (``cosim``), which no library module imports.
@@ -29,6 +30,7 @@ from collections.abc import Mapping, Sequence
 from pathlib import Path
 
 from .archive import ArchiveLimits
+from .checkpoint import Checkpoint, SaveAt, check_supported, declared_acts_from, last_step_before, save_checkpoint
 from .errors import (
     CosimError,
     IncompleteResultsError,
@@ -52,6 +54,7 @@ __version__ = "0.1.0"
 
 __all__ = [
     "ArchiveLimits",
+    "Checkpoint",
     "CosimError",
     "Grid",
     "IncompleteResultsError",
@@ -59,6 +62,7 @@ __all__ = [
     "RunInfo",
     "RunOptions",
     "ResultsWriteError",
+    "SaveAt",
     "SimulationError",
     "Simulation",
     "SspError",
@@ -66,12 +70,16 @@ __all__ = [
     "System",
     "UsageError",
     "ValidationError",
+    "check_supported",
+    "declared_acts_from",
     "did_you_mean",
     "load_ssp",
+    "last_step_before",
     "make_grid",
     "parameter_layers",
     "parse_assignment",
     "read_results",
+    "save_checkpoint",
     "simulate_ssp",
     "split_assignment",
 ]

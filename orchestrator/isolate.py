@@ -37,7 +37,7 @@ from multiprocessing.connection import Connection, Pipe
 from . import results
 from .errors import CosimError, SimulationError
 from .fmi import STATUS, EndedByFmu, FmuInstance, FmuModel
-from .plan import Unit, bare_function
+from .plan import TAKE_MODE, Unit, bare_function
 
 _POLL = 0.1  # s: the master's wait for an answer, in slices (a pending step-timeout exception gets through)
 _FREE_WAIT = 5.0  # s a child gets to free its instance and exit before it is killed
@@ -457,7 +457,7 @@ class IsolatedUnit(Unit):
 
     def push(self, t: float) -> None:
         if self.n_rin:
-            self.gather(self.rsrc, out=self.rset_np)
+            self.gather(self.rsrc, out=self.rset_np, mode=TAKE_MODE)
             rset = self.rset
             for i, a, b in self.raff:
                 rset[i] = a * rset[i] + b

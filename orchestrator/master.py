@@ -24,10 +24,12 @@ import threading
 import time as _time
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field, replace
+from functools import partial
 from pathlib import Path
 
 import numpy as np
 
+from . import checkpoint as _checkpoint
 from . import order as _order
 from . import supervisor as _supervisor
 from .errors import CosimError, InterruptedRun, SimulationError, StepTimeoutError
@@ -35,7 +37,7 @@ from .fmi import EndedByFmu, FmuInstance
 from .isolate import IsolatedInstance
 from .loader import parameter_layers
 from .modelexchange import ModelExchangeInstance, SolverOptions
-from .plan import Plan, Unit, build_plan, select_variables
+from .plan import TAKE_MODE, Plan, Unit, build_plan, select_variables
 from .results import ResultWriter
 from .stepping import Grid, SignalGuard, make_grid
 from .system import System
@@ -293,6 +295,7 @@ class Simulation:
         self.reuse = reuse
         self.info = RunInfo()
         self._instances: dict[str, FmuInstance] | None = None
+        self._warm = False  # the instances are in step mode after a checkpointed run (a state is set next)
 
     # -- lifecycle
 
@@ -380,10 +383,12 @@ class Simulation:
             LOG.warning("%s", w)
         return grid, algorithm, order
 
-    def _finish_instances(self, ok: bool) -> None:
-        """After a run: terminate (kept for the next run) or, after a failure or without reuse, free all."""
+    def _finish_instances(self, ok: bool, keep: bool = False) -> None:
+        """After a run: terminate (kept for the next run), leave in step mode (``keep``: a checkpointed run, the
+        next one sets a state into them) or, after a failure or without reuse, free all."""
         if ok and self.reuse:
-            for inst in self._instances.values():
+            self._warm = keep
+            for inst in () if keep else self._instances.values():
                 inst.terminate()
         else:
             self._free_instances()
@@ -406,14 +411,16 @@ class Simulation:
         )
 
     def run(
-        self, options: RunOptions | None = None, *, params=None, parameter_sets: Sequence = (), **overrides
-    ) -> np.ndarray | None:
+        self, options: RunOptions | None = None, *, params=None, parameter_sets: Sequence = (), checkpoint=None,
+        **overrides,
+    ) -> np.ndarray | None:  # fmt: skip
         """Simulate once; return the results (structured array, ``time`` then ``component.variable``).
 
         ``options`` (default: the Simulation's) are updated by keyword ``overrides`` (``stop_time=...``).
         ``params``/``parameter_sets`` are applied on top of the System's parameters for this run only.
-        Raises :class:`SimulationError` (with ``.results`` holding the rows so far), :class:`CosimError`,
-        :class:`InterruptedRun`.
+        ``checkpoint`` (:mod:`orchestrator.checkpoint`): a ``SaveAt`` ends the run at its time with the state saved,
+        a ``Checkpoint`` starts the run from one. Raises :class:`SimulationError` (with ``.results`` holding the
+        rows so far), :class:`CosimError`, :class:`InterruptedRun`.
         """
         opts = self._options(options, overrides)
         grid, algorithm, order = self._schedule(opts)
@@ -446,11 +453,15 @@ class Simulation:
         ok = False
         with SignalGuard(opts.handle_signals) as guard:
             try:
-                instances = self._start_instances(opts.solver, opts.isolate)
+                warm, self._warm = self._warm and checkpoint is not None and self._instances is not None, False
+                instances = self._instances if warm else self._start_instances(opts.solver, opts.isolate)
                 plan = build_plan(self.system, instances, record, opts.check_finite)
                 units = [plan.units[n] for n in order]
-                self._initialize(units, plan, instances, grid, assignments, opts, guard)
-                self._watched_loop(units, plan, grid, writer, algorithm, opts, guard, watchdog)
+                init = partial(self._initialize, units, plan, instances, grid, assignments, opts, guard)
+                ctx = _checkpoint.RunContext(self.system, instances, plan, grid, assignments, writer, self.info)
+                span = _checkpoint.begin(checkpoint, ctx, warm, init)
+                self._watched_loop(units, plan, grid, writer, algorithm, opts, guard, watchdog, span)
+                _checkpoint.end(checkpoint, ctx)
                 ok = True
             except (SimulationError, _StepTimeout) as exc:
                 err = self._run_error(exc, watchdog)
@@ -461,7 +472,7 @@ class Simulation:
             finally:
                 writer.close(None if ok else sys.exc_info()[1])  # the status file says how the run ended
                 self.info.rows, self.info.wall_time = writer.n, _time.perf_counter() - wall0
-                self._finish_instances(ok)
+                self._finish_instances(ok, keep=checkpoint is not None)
         return writer.array()
 
     @staticmethod
@@ -564,7 +575,7 @@ class Simulation:
 
             def record(t: float) -> None:  # Real columns only, in rvals order or not: one take into the row
                 row[0] = t
-                take_r(rec_r, out=out)
+                take_r(rec_r, out=out, mode=TAKE_MODE)
                 writer.append(row)
 
             return record
@@ -574,9 +585,9 @@ class Simulation:
         def record_mixed(t: float) -> None:
             row[0] = t
             if len(r_buf):
-                take_r(rec_r, out=r_buf)
+                take_r(rec_r, out=r_buf, mode=TAKE_MODE)
                 put(rec_rc, r_buf)
-            take_i(rec_i, out=i_buf)
+            take_i(rec_i, out=i_buf, mode=TAKE_MODE)
             put(rec_ic, i_buf)
             writer.append(row)
 
@@ -601,24 +612,24 @@ class Simulation:
 
         return record_texts
 
-    def _watched_loop(self, units, plan, grid, writer, algorithm, opts, guard, watchdog) -> None:
-        """:meth:`_loop`, with the step time limit's watchdog armed around it when there is one."""
+    def _watched_loop(self, units, plan, grid, writer, algorithm, opts, guard, watchdog, span) -> None:
+        """:meth:`_loop` over the steps ``span`` (first, end), with the step time limit's watchdog if there is one."""
         if watchdog is None:
-            self._loop(units, plan, grid, writer, algorithm, opts, guard, None)
+            self._loop(units, plan, grid, writer, algorithm, opts, guard, None, span)
             return
         watchdog.start()
         try:
-            self._loop(units, plan, grid, writer, algorithm, opts, guard, watchdog)
+            self._loop(units, plan, grid, writer, algorithm, opts, guard, watchdog, span)
         finally:
             watchdog.stop()
         if watchdog.error is not None:  # the last step timed out and the exception was swallowed
             raise _StepTimeout
 
-    def _loop(self, units: list[Unit], plan: Plan, grid: Grid, writer, algorithm: str, opts, guard, wd) -> None:
+    def _loop(self, units: list[Unit], plan: Plan, grid: Grid, writer, algorithm: str, opts, guard, wd, span) -> None:
         """The steps of one run; an FMU that ends the simulation (:class:`EndedByFmu`) ends it cleanly."""
         record = self._recorder(plan, writer)
         try:
-            self._steps(units, grid, record, algorithm, opts, guard, wd)
+            self._steps(units, grid, record, algorithm, opts, guard, wd, span)
         except EndedByFmu as end:
             unit = plan.units[end.component]
             unit.pull(end.time)  # FMI 2.0 allows fmi2Get* after a discarded step: its values at that time
@@ -628,21 +639,22 @@ class Simulation:
             self.info.ended_by, self.info.end_time = end.component, end.time
             LOG.info("%s", end)
 
-    def _steps(self, units: list[Unit], grid: Grid, record, algorithm: str, opts, guard, wd) -> None:
+    def _steps(self, units: list[Unit], grid: Grid, record, algorithm: str, opts, guard, wd, span) -> None:
         t0, h, n, every = grid.t0, grid.h, grid.n_steps, grid.every
+        k, k_end = span  # (0, n), or from/to a checkpoint's step
         last_h = grid.step_size(n - 1)
-        record(t0)
+        if k == 0:
+            record(t0)
         progress = opts.progress
         p_every = max(1, n // 200)
-        next_p = p_every
+        next_p = k + p_every
         jacobi = algorithm == "jacobi"
         rec = _supervisor.record()
         mark = rec.ints if rec is not None else None  # shared memory: the supervisor reads step and component
         if rec is not None:
             rec.phase(_supervisor.STEPPING)
         K, UNIT = _supervisor.K, _supervisor.UNIT
-        k = 0
-        while k < n:
+        while k < k_end:
             t = t0 + k * h
             t_next = t0 + (k + 1) * h if k + 1 < n else grid.stop  # the last row is at stop exactly
             if k + 1 == n:

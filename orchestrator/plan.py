@@ -24,6 +24,10 @@ from .fmi import FmuInstance
 from .system import System
 
 _INT_TYPES = ("Integer", "Enumeration", "Boolean")
+# numpy's take into ``out=`` buffers the result (a temporary array and a copy-back) in its default mode "raise";
+# "clip" writes straight into ``out``, about a third of the cost per call (docs/performance.md). The plan's indices
+# are in range by construction, so no index is ever clipped and the values are the same.
+TAKE_MODE = "clip"
 _BARE = ctypes.CFUNCTYPE(ctypes.c_int)  # returns fmi2Status; arguments are passed as ready ctypes objects
 
 
@@ -155,7 +159,7 @@ class Unit:
     def push(self, t: float) -> None:
         """Set this FMU's connected inputs from the current outputs of their sources."""
         if self.n_rin:
-            self.gather(self.rsrc, out=self.rset_np)
+            self.gather(self.rsrc, out=self.rset_np, mode=TAKE_MODE)
             rset = self.rset
             for i, a, b in self.raff:
                 rset[i] = a * rset[i] + b

@@ -1,13 +1,16 @@
 """The whole uncertainty box (``cosim robustness``): k_I, k_C in [-0.3, 0.3] independently and each CG offset
-component over +-(10, 2, 2) % of c_A in both directions, for NTSM and IFNTSM each with and without the
-observer. Two campaigns on the same variants: every corner (a sweep, 2**5 points) and a Latin-hypercube sample
-of the interior (a Monte Carlo). :func:`worst_cases` finds, per metric and law, the worst run and where in the
-box it lies (each coordinate as a fraction of its half-range: -1 and +1 are the faces).
+component over +-(10, 2, 2) % of c_A in both directions, for the three laws of Table 3 (IFNTSM, eq. 12; FNTSM,
+eq. 12 with gamma = 0, the controller's ``law`` 1; NTSM, eq. 11; each with the reaching law 14) each with and
+without the observer (laws 20 and 15). Two campaigns on the same variants: every corner (a sweep, 2**5 points) and
+a Latin-hypercube sample of the interior (a Monte Carlo). :func:`worst_cases` finds, per metric and law, the worst
+run and where in the box it lies (each coordinate as a fraction of its half-range: -1 and +1 are the faces).
 """
 
 from __future__ import annotations
 
 import csv
+import hashlib
+import json
 import math
 from dataclasses import dataclass
 from pathlib import Path
@@ -18,9 +21,19 @@ from campaigns.spec import CampaignSpec, Distribution, GridAxis, Variant
 from .robustness import C_A
 from .robustness_metrics import PLUGIN_NAME
 
-BOX_VARIANTS = (
+LAWS = (("IFNTSM", "2"), ("FNTSM", "1"), ("NTSM", "0"))  # label -> controller.law (eqs. 12, 12 with gamma = 0, 11)
+
+
+def variant_label(law: str, eso: bool) -> str:
+    """The box variant of ``law`` (a label of :data:`LAWS`) with (law 20) or without (law 15) the observer."""
+    return f"{law}-ESO" if eso else law
+
+
+BOX_VARIANTS = (  # IFNTSM-ESO first: the worst-case search's law
     Variant("IFNTSM-ESO", (("controller.law", "2"), ("controller.use_eso", "true"))),
     Variant("IFNTSM", (("controller.law", "2"), ("controller.use_eso", "false"))),
+    Variant("FNTSM-ESO", (("controller.law", "1"), ("controller.use_eso", "true"))),
+    Variant("FNTSM", (("controller.law", "1"), ("controller.use_eso", "false"))),
     Variant("NTSM-ESO", (("controller.law", "0"), ("controller.use_eso", "true"))),
     Variant("NTSM", (("controller.law", "0"), ("controller.use_eso", "false"))),
 )
@@ -37,10 +50,18 @@ WORST_METRICS = {
     "peak_deflection_deg": "peak surface deflection [deg]",
     "saturation_time": "time at a deflection limit [s]",
 }
+CORNERS = 2 ** len(HALF_RANGES)  # corners of the box: 32
+
+
+def variants_tag(variants: tuple[Variant, ...] = BOX_VARIANTS) -> str:
+    """8 hex digits of the variants' labels and values: names the campaign folders and the single runs' cache, so
+    that a work folder of another set of laws is never continued with this one."""
+    text = json.dumps([[v.label, [list(p) for p in v.params]] for v in variants])
+    return hashlib.sha256(text.encode()).hexdigest()[:8]
 
 
 def corner_spec(stop_time: float = 10.0, params: tuple[tuple[str, str], ...] = ()) -> CampaignSpec:
-    """Every corner of the box (32 points) for each variant (a sweep)."""
+    """Every corner of the box (:data:`CORNERS` points) for each variant (a sweep)."""
     grid = tuple(GridAxis(n, (-h, h)) for n, h in HALF_RANGES.items())
     return CampaignSpec(
         "sweep", grid=grid, variants=BOX_VARIANTS, params=params, stop_time=stop_time, metrics=PLUGIN_NAME

@@ -80,12 +80,14 @@ class Runs:
             metrics=spec.metrics,
         )
         self.executor = make_executor(None, jobs)
-        self.count = 0
+        self.count = 0  # runs made
+        self.cpu_time = 0.0  # s, their CPU time summed (each worker's process time per run)
 
     def run(self, params: Sequence[dict]) -> list[dict]:
         tasks = [RunTask(i, p) for i, p in enumerate(params)]
         outs = {o["run_id"]: o for o in self.executor.map(self.config, tasks)}
         self.count += len(tasks)
+        self.cpu_time += sum(float(o.get("cpu_time") or 0.0) for o in outs.values())
         return [outs[i] for i in range(len(tasks))]
 
 

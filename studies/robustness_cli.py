@@ -10,6 +10,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from campaigns.cli import add_checkpoint_arguments, checkpoint_choice
 from orchestrator.cli import add_subcommand
 from orchestrator.cli.types import assignment, positive_int, positive_number
 
@@ -19,9 +20,19 @@ WORST_EXAMPLE = """examples:
   cosim worstcase ... -o worst-kI-kC --resume                  # after an interruption
   cosim worstcase ... --compare mc --compare-variant IFNTSM-ESO  # against a Monte Carlo's worst
 """
-ROBUST_EXAMPLE = """examples:
+ROBUST_EXAMPLE = """size: the defaults (--samples 100 --evaluations 2000 --iterations 6 --stop-time 10; 10 s runs,
+  the pulse 2-8 s, the uncertainty from 5 s) make 792 box runs (6 variants: IFNTSM, FNTSM and NTSM, each with and
+  without the observer, x (32 corners + 100 interior samples)), 2057 evaluations of the worst-case search
+  (IFNTSM-ESO; 32 corners + differential evolution) and at most 165 single runs (margins, noise, settling):
+  about 3000 runs. A run took 1.24 s of CPU in the second example below (--jobs 2 on a shared 2-core VM; its
+  report's header states it), so the defaults need about 3700 s of CPU: some 30 min on 2 idle cores, more on a
+  busy machine (docs/robustness.md's header states what its own invocation took). Campaigns and single runs are
+  kept in --work-dir: an interrupted or repeated study continues them.
+
+examples:
   cosim robustness models.ssp --samples 100 --evaluations 2000 --jobs 2   # docs/robustness.md, README table
-  cosim robustness models.ssp --samples 2 --evaluations 20 --iterations 2 --docs scratch --no-readme
+  cosim robustness models.ssp --samples 4 --evaluations 20 --iterations 2 --jobs 2 --work-dir scratch \\
+      --docs scratch --no-readme                                # at most 361 runs: the report renders
 """
 
 
@@ -82,6 +93,7 @@ def register(sub, common) -> None:
     p.add_argument("--overwrite", action="store_true")
     p.add_argument("--compare", metavar="CAMPAIGN", help="a campaign folder whose worst run is compared")
     p.add_argument("--compare-variant", metavar="LABEL")
+    add_checkpoint_arguments(p)
 
     r = add_subcommand(
         sub,
@@ -89,8 +101,9 @@ def register(sub, common) -> None:
         common,
         cmd_robustness,
         "the robustness study: box, worst case, margins",
-        "Run the whole-box campaigns, the worst-case search, the margins, the noise study, the "
-        "Theorem 1 check and the settling bands; write docs/robustness.md and README's table.",
+        "Run the whole-box campaigns (IFNTSM, FNTSM and NTSM, each with and without the observer), the "
+        "worst-case search, the margins, the noise study, the Theorem 1 check, the law comparison and the "
+        "settling bands; write docs/robustness.md and README's table.",
         ROBUST_EXAMPLE,
     )
     r.add_argument("ssp", nargs="?", default="models.ssp")
@@ -128,11 +141,13 @@ def cmd_worstcase(args) -> int:
         spec,
         out,
         SearchOptions(
-            args.jobs, args.scheduler, args.timeout, args.resume, args.overwrite, args.compare, args.compare_variant
+            args.jobs, args.scheduler, args.timeout, args.resume, args.overwrite, args.compare, args.compare_variant,
+            checkpoint_choice(args),
         ),
-    )
+    )  # fmt: skip
     if not args.quiet:
         print(res.text())
+        print(res.checkpoint)
         print(f"evaluations: {out / 'evaluations.csv'}")
     return 0
 

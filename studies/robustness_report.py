@@ -1,10 +1,11 @@
-"""``cosim robustness``: the whole box, the worst-case search, the margins, the noise study, the Theorem 1 check
+"""``cosim robustness``: the whole box for IFNTSM, FNTSM and NTSM each with and without the observer, the
+worst-case search, the Theorem 1 check, how FNTSM compares with the other two laws, the margins, the noise study
 and the settling bands, run and written to one Markdown report with its figures (nothing typed by hand), and the
 short table of README's Results section.
 
-Every campaign lives in its own folder under ``work`` and is continued when the command runs again with the same
-sizes (an interrupted study picks up where it stopped); the margins and the noise runs are single runs redone
-each time.
+Every campaign lives in its own folder under ``work``, named by its sizes and the variants, and is continued when
+the command runs again with the same sizes (an interrupted study picks up where it stopped); the margins, noise
+and settling runs are kept in one ``single-*.json`` per SSP, variants and sizes and not run again.
 """
 
 from __future__ import annotations
@@ -132,13 +133,132 @@ def claims_section(rows: list[dict], worst: list[box.Worst]) -> list[str]:
             f"  Of {len(inner)} interior samples, {above} exceed the worst corner ({_fmt(w.corner_worst)} deg)"
             + (": the corners are not the worst case." if above else ": the sample finds nothing worse than a corner.")
         )
-    for without, with_ in (("IFNTSM", "IFNTSM-ESO"), ("NTSM", "NTSM-ESO")):
+    for law, _ in box.LAWS:
+        without, with_ = box.variant_label(law, False), box.variant_label(law, True)
         ratios = _paired_ratios(rows, without, with_, "peak_err_unc_deg")
         if ratios:
             lines.append(
                 f"- The observer's gain on the peak error ({without} / {with_}, same box point): smallest "
                 f"{min(ratios):.3g}x, median {float(np.median(ratios)):.3g}x over {len(ratios)} points "
                 f"(the paper's claim, read as >= 5x, holds at {sum(r >= 5 for r in ratios)} of them)."
+            )
+    return [*lines, ""]
+
+
+def _order(values: dict[str, float], higher_better: bool) -> str:
+    """The laws best first, equal values joined by ``=`` (every value finite)."""
+    ranked = sorted(values, key=lambda k: -values[k] if higher_better else values[k])
+    out = ranked[0]
+    for prev, law in zip(ranked[:-1], ranked[1:], strict=True):
+        out += (" = " if values[law] == values[prev] else ", ") + law
+    return out
+
+
+def _rank_row(quantity: str, values: dict[str, float], higher_better: bool = False) -> tuple[str, str | None]:
+    """A row of the law comparison (``values``: law label -> value) and where FNTSM stands in it: ``"better"``
+    (than both other laws), ``"worse"`` (than both) or ``"between"`` (ties included); ``None`` when a law has no
+    value."""
+    cells = " | ".join(_fmt(values.get(law), 4) for law, _ in box.LAWS)
+    if not all(math.isfinite(values.get(law, math.nan)) for law, _ in box.LAWS):
+        return f"| {quantity} | {cells} | n/a |", None
+    sign = -1.0 if higher_better else 1.0  # smaller signed value is better
+    f = sign * values["FNTSM"]
+    others = [sign * values[law] for law, _ in box.LAWS if law != "FNTSM"]
+    place = "better" if all(f < o for o in others) else "worse" if all(f > o for o in others) else "between"
+    return f"| {quantity} | {cells} | {_order(values, higher_better)} |", place
+
+
+def _per_law(by_variant: dict[str, float], eso: bool) -> dict[str, float]:
+    return {law: by_variant.get(box.variant_label(law, eso), math.nan) for law, _ in box.LAWS}
+
+
+def _paired_order(rows: list[dict], eso: bool, metric: str) -> tuple[int, int, float, float]:
+    """Over the box points where all three laws completed: ``(points, points where FNTSM's metric lies between
+    IFNTSM's and NTSM's (ends included), median FNTSM / IFNTSM, median NTSM / FNTSM)``."""
+    labels = [box.variant_label(law, eso) for law in ("IFNTSM", "FNTSM", "NTSM")]
+    by = {(r["design"], r["sample"], r["variant"]): box.value(r, metric) for r in rows if r["status"] == "ok"}
+    points = {(d, s) for d, s, v in by if v == labels[1]}
+    triples = [tuple(by.get((d, s, lab), math.nan) for lab in labels) for d, s in sorted(points)]
+    triples = [t for t in triples if all(math.isfinite(x) for x in t)]
+    between = sum(min(i, n) <= f <= max(i, n) for i, f, n in triples)
+    r1 = [f / i for i, f, n in triples if i > 0]
+    r2 = [n / f for i, f, n in triples if f > 0]
+    return len(triples), between, _median(r1), _median(r2)
+
+
+def _median(xs: list[float]) -> float:
+    return float(np.median(xs)) if xs else math.nan
+
+
+def _num(v: object) -> float:
+    """A metric or margin as a float (``nan`` for ``None`` or empty)."""
+    return math.nan if v in (None, "") else float(v)
+
+
+def law_section(rows: list[dict], worst: list[box.Worst], ms: list[margins.Margin], nominal: list[dict]) -> list[str]:
+    """``## How FNTSM compares``: the three laws side by side, FNTSM's place in each row and the verdict."""
+    peak = {w.variant: w.value for w in worst if w.metric == "peak_err_unc_deg"}
+    failed = {v.label: sum(r["status"] != "ok" for r in rows if r["variant"] == v.label) for v in box.BOX_VARIANTS}
+    margin = {(m.variant, m.quantity): m.passing for m in ms}
+    settle = {r["law"]: r for r in nominal}
+    table, ranks = [], []
+    for eso in (False, True):
+        words = "with the observer" if eso else "without the observer"
+        entries = [
+            (f"worst peak error after the uncertainty [deg], {words}", _per_law(peak, eso), False),
+            (f"runs that did not complete, {words}", _per_law(failed, eso), False),
+            (
+                f"delay margin [s], {words}",
+                _per_law({v: margin.get((v, "delay margin (plant.delay_act)")) for v in failed}, eso),
+                True,
+            ),
+            (
+                f"lowest inertia model scale that passes [-], {words}",
+                _per_law({v: margin.get((v, "inertia model scale, lower")) for v in failed}, eso),
+                False,
+            ),
+        ]
+        for quantity, values, higher in entries:
+            line, rank = _rank_row(quantity, {k: _num(v) for k, v in values.items()}, higher)
+            table.append(line)
+            ranks.append((quantity, rank))
+    for ch in ("theta", "phi"):
+        values = {law: _num(settle.get(law, {}).get(f"settling_{ch}")) for law, _ in box.LAWS}
+        quantity = f"settling, 2 % band, {ch}, nominal plant [s]"
+        line, rank = _rank_row(quantity, values)
+        table.append(line)
+        ranks.append((quantity, rank))
+    lines = [
+        "## How FNTSM compares",
+        "",
+        "FNTSM is the surface (12) with gamma = 0 (the controller's `law` 1; Table 3's FNTSM row, whose m and n then "
+        "play no part), with the reaching law (14) and every gain shared with IFNTSM and NTSM. Per row, the order "
+        "puts the best law first (smaller is better except the delay margin).",
+        "",
+        "| quantity | IFNTSM | FNTSM | NTSM | order, best first |",
+        "|---|---|---|---|---|",
+        *table,
+        "",
+    ]
+    known = [r for _, r in ranks if r is not None]
+
+    def which(place: str) -> str:
+        names = [q for q, r in ranks if r == place]
+        return f"{len(names)}" + (f" ({'; '.join(names)})" if names else "")
+
+    lines.append(
+        f"- In short: of the {len(known)} rows where every law has a value, FNTSM lies between IFNTSM and NTSM "
+        f"(ties included) in {known.count('between')}, does better than both in {which('better')} and worse than "
+        f"both in {which('worse')}."
+    )
+    for eso in (False, True):
+        n, between, r1, r2 = _paired_order(rows, eso, "peak_err_unc_deg")
+        if n:
+            where = f"{'with' if eso else 'without'} the observer, {n} point{'s' if n != 1 else ''}"
+            lines.append(
+                f"- Point by point over the box ({where} where all three completed): FNTSM's peak error after the "
+                f"uncertainty lies between IFNTSM's and NTSM's at {between}; median ratio FNTSM / IFNTSM "
+                f"{r1:.3g}x, NTSM / FNTSM {r2:.3g}x."
             )
     return [*lines, ""]
 
@@ -249,20 +369,23 @@ def _figure(rows: list[dict], path: Path) -> Path:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, axes = plt.subplots(1, len(box.BOX_VARIANTS), figsize=(14, 3.4), sharey=True)
-    for ax, v in zip(axes, box.BOX_VARIANTS, strict=True):
-        ok = [r for r in rows if r["variant"] == v.label and r["status"] == "ok"]
-        sc = ax.scatter(
-            [float(r["plant.k_I"]) for r in ok],
-            [float(r["plant.k_C"]) for r in ok],
-            c=[box.value(r, "peak_err_unc_deg") for r in ok],
-            s=12,
-            cmap="viridis",
-        )
-        fig.colorbar(sc, ax=ax, label="peak error [deg]")
-        ax.set_title(v.label)
-        ax.set_xlabel("k_I [-]")
-    axes[0].set_ylabel("k_C [-]")
+    fig, axes = plt.subplots(2, len(box.LAWS), figsize=(12, 6.4), sharex=True, sharey=True, squeeze=False)
+    for col, (law, _) in enumerate(box.LAWS):
+        for row, eso in enumerate((True, False)):
+            ax, label = axes[row][col], box.variant_label(law, eso)
+            ok = [r for r in rows if r["variant"] == label and r["status"] == "ok"]
+            sc = ax.scatter(
+                [float(r["plant.k_I"]) for r in ok],
+                [float(r["plant.k_C"]) for r in ok],
+                c=[box.value(r, "peak_err_unc_deg") for r in ok],
+                s=12,
+                cmap="viridis",
+            )
+            fig.colorbar(sc, ax=ax, label="peak error [deg]")
+            ax.set_title(label)
+        axes[-1][col].set_xlabel("k_I [-]")
+    for row in axes:
+        row[0].set_ylabel("k_C [-]")
     fig.tight_layout()
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, dpi=90)
@@ -324,23 +447,27 @@ def nominal_settling(runs: margins.Runs) -> list[dict]:
 
 
 def single_runs(ssp: str | Path, work: Path, sizes: Sizes):
-    """Margins, noise runs and nominal settling; kept in ``work/single-*.json`` for the same SSP and sizes (a
-    second ``cosim robustness`` rewrites the report without running them again)."""
+    """Margins, noise runs and nominal settling, and what they cost (``{"runs": n, "cpu_time": s}``); kept in
+    ``work/single-*.json`` for the same SSP, variants and sizes (a second ``cosim robustness`` rewrites the report
+    without running them again)."""
     digest = inputs_digest(ssp)[:16]
-    cache = work / f"single-{digest}-it{sizes.iterations}-{sizes.stop_time:g}s.json"
+    cache = work / f"single-{digest}-{box.variants_tag()}-it{sizes.iterations}-{sizes.stop_time:g}s.json"
     if cache.is_file():
         d = json.loads(cache.read_text())
-        return [margins.Margin(**m) for m in d["margins"]], d["noise"], d["nominal"]
+        return [margins.Margin(**m) for m in d["margins"]], d["noise"], d["nominal"], d.get("cost", {})
     runs = margins.Runs(ssp, sizes.stop_time, sizes.jobs, margins.CORNER)
     variants = [Variant(v.label, v.params) for v in box.BOX_VARIANTS]
     ms = margins.margins(runs, variants, sizes.iterations)
     noise = margins.noise_runs(runs, variants)
-    nominal = nominal_settling(margins.Runs(ssp, sizes.stop_time, sizes.jobs))
+    nominal_runs = margins.Runs(ssp, sizes.stop_time, sizes.jobs)
+    nominal = nominal_settling(nominal_runs)
+    cost = {"runs": runs.count + nominal_runs.count, "cpu_time": runs.cpu_time + nominal_runs.cpu_time}
     work.mkdir(parents=True, exist_ok=True)
+    d = {"margins": [asdict(m) for m in ms], "noise": noise, "nominal": nominal, "cost": cost}
     tmp = cache.with_suffix(".tmp")
-    tmp.write_text(json.dumps({"margins": [asdict(m) for m in ms], "noise": noise, "nominal": nominal}, default=float))
+    tmp.write_text(json.dumps(d, default=float))
     tmp.replace(cache)
-    return ms, noise, nominal
+    return ms, noise, nominal, cost
 
 
 def _cpu(*folders: Path) -> float:
@@ -352,70 +479,120 @@ def _cpu(*folders: Path) -> float:
     return total
 
 
+def _journal_cpu(folder: Path) -> float:
+    """Sum of the ``cpu_time`` [s] of the evaluations journaled in a worst-case search folder."""
+    total = 0.0
+    with open(folder / "journal.jsonl", encoding="utf-8") as fh:
+        for line in fh:
+            try:
+                total += float(json.loads(line).get("cpu_time") or 0.0)
+            except ValueError:  # a line cut by an interruption (the search ran it again)
+                continue
+    return total
+
+
+def planned_runs(sizes: Sizes) -> dict[str, int]:
+    """How many runs the study makes from scratch: ``box`` (every variant at the corners and the interior
+    samples), ``search`` (the corners and the differential evolution's budget, :func:`studies.worstcase.de_plan`),
+    ``single`` (at most: the three bisections of every variant, ``2 + iterations`` runs each, the noise runs and
+    the nominal settling of the three laws)."""
+    from .worstcase import de_plan
+
+    nv, n = len(box.BOX_VARIANTS), len(box.HALF_RANGES)
+    search = 0
+    if sizes.evaluations > 0:
+        popsize, maxiter = de_plan(sizes.evaluations, n)
+        search = box.CORNERS + popsize * n * (maxiter + 1)
+    single = 3 * nv * (2 + sizes.iterations) + nv * len(margins.NOISE_LEVELS) + len(LAWS_T4)
+    return {"box": nv * (box.CORNERS + sizes.samples), "search": search, "single": single}
+
+
+def _search(ssp: str | Path, work: Path, sizes: Sizes, interior_dir: Path):
+    """The worst-case search of IFNTSM-ESO over the box (continued when its folder exists); ``None`` without."""
+    if sizes.evaluations <= 0:
+        return None
+    bounds = tuple(Bound(n, -h, h) for n, h in box.HALF_RANGES.items())
+    spec = SearchSpec(
+        "peak_err_unc_deg",
+        bounds,
+        evaluations=sizes.evaluations,
+        seed=sizes.seed,
+        corners=True,
+        params=box.BOX_VARIANTS[0].params,
+        stop_time=sizes.stop_time,
+        metrics=PLUGIN_NAME,
+    )
+    folder = work / f"worstcase-{sizes.evaluations}-seed{sizes.seed}-{sizes.stop_time:g}s"
+    options = SearchOptions(
+        jobs=sizes.jobs,
+        resume=(folder / "search.json").is_file(),
+        compare=str(interior_dir),
+        compare_variant=box.BOX_VARIANTS[0].label,
+    )
+    return run_worstcase(ssp, spec, folder, options)
+
+
+def _header(ssp: str | Path, sizes: Sizes, wall: float, rows: list[dict], cpu: dict[str, float], search, single):
+    """The report's first lines: the command, its sizes and what it cost (``cpu``: part -> CPU seconds)."""
+    cmd = (
+        f"cosim robustness {Path(ssp).name} --samples {sizes.samples} --evaluations {sizes.evaluations} "
+        f"--iterations {sizes.iterations} --stop-time {sizes.stop_time:g}"
+    )
+    counts = {"box": len(rows), "search": search.evaluations if search is not None else 0}
+    counts["single"] = single.get("runs")
+    parts = [
+        f"{counts['box']} in the box ({len(box.BOX_VARIANTS)} variants x ({box.CORNERS} corners + {sizes.samples} "
+        "interior samples))",
+        f"{counts['search']} of the worst-case search",
+        f"{counts['single'] if counts['single'] is not None else 'n/a'} single runs (margins, noise, settling)",
+    ]
+    known = [k for k in counts if counts[k] is not None and k in cpu]
+    runs, seconds = sum(counts[k] for k in known), sum(cpu[k] for k in known)
+    per_run = f", {seconds / runs:.2f} s of CPU per run" if runs else ""
+    return [
+        "# Robustness over the whole uncertainty box",
+        "",
+        f"Generated by `{cmd}` (this invocation: {wall:.0f} s of wall time on "
+        f"{sizes.jobs or 'all usable'} cores, continuing the campaigns and reusing the single runs stored in its "
+        f"work folder). Runs: {', '.join(parts)}; they took {seconds:.0f} s of CPU in all{per_run} (each run's "
+        "process time, summed from the campaigns' `timings.csv`, the search's journal and the single runs). "
+        f"{sizes.stop_time:g} s runs: the pulse 2-8 s, the uncertainty from 5 s. Angles in degrees.",
+        "",
+    ]
+
+
 def run_report(
     ssp: str | Path, work: Path, docs: Path, sizes: Sizes, readme: Path | None = None, progress=None, log=print
 ) -> Path:
     """Run everything (continuing campaigns found in ``work``) and write ``docs/robustness.md``."""
     t0 = time.perf_counter()
-    # one folder per size, so that a bigger study continues the corners and never clashes with a smaller one
-    corners_dir = work / f"corners-{sizes.stop_time:g}s"
-    interior_dir = work / f"interior-{sizes.samples}-seed{sizes.seed}-{sizes.stop_time:g}s"
+    # one folder per size and set of variants, so that a bigger study continues the corners and never clashes
+    # with a smaller one or one of other laws
+    tag = box.variants_tag()
+    corners_dir = work / f"corners-{sizes.stop_time:g}s-{tag}"
+    interior_dir = work / f"interior-{sizes.samples}-seed{sizes.seed}-{sizes.stop_time:g}s-{tag}"
     box.run_box(ssp, corners_dir, box.corner_spec(sizes.stop_time), sizes.jobs, progress)
     log(f"box corners done ({time.perf_counter() - t0:.0f} s)")
     box.run_box(ssp, interior_dir, box.interior_spec(sizes.samples, sizes.seed, sizes.stop_time), sizes.jobs, progress)
     log(f"box interior done ({time.perf_counter() - t0:.0f} s)")
     rows = box.read_rows(corners_dir / "runs.csv", interior_dir / "runs.csv")
-    search = None
-    if sizes.evaluations > 0:
-        bounds = tuple(Bound(n, -h, h) for n, h in box.HALF_RANGES.items())
-        spec = SearchSpec(
-            "peak_err_unc_deg",
-            bounds,
-            evaluations=sizes.evaluations,
-            seed=sizes.seed,
-            corners=True,
-            params=box.BOX_VARIANTS[0].params,
-            stop_time=sizes.stop_time,
-            metrics=PLUGIN_NAME,
-        )
-        folder = work / f"worstcase-{sizes.evaluations}-seed{sizes.seed}-{sizes.stop_time:g}s"
-        search = run_worstcase(
-            ssp,
-            spec,
-            folder,
-            SearchOptions(
-                jobs=sizes.jobs,
-                resume=(folder / "search.json").is_file(),
-                compare=str(interior_dir),
-                compare_variant="IFNTSM-ESO",
-            ),
-        )
+    search = _search(ssp, work, sizes, interior_dir)
+    if search is not None:
         log(f"worst-case search done ({time.perf_counter() - t0:.0f} s)")
-    ms, noise, nominal = single_runs(ssp, work, sizes)
+    ms, noise, nominal, single = single_runs(ssp, work, sizes)
     log(f"margins, noise and settling done ({time.perf_counter() - t0:.0f} s)")
+    cpu = {"box": _cpu(corners_dir, interior_dir)}
+    if search is not None:
+        cpu["search"] = _journal_cpu(search.folder)
+    if "cpu_time" in single:
+        cpu["single"] = single["cpu_time"]
     box_lines, worst = box_section(rows)
     fig = _figure(rows, docs / "figures" / "robustness" / "box_peak_error.png")
-    wall = time.perf_counter() - t0
-    cmd = (
-        f"cosim robustness {Path(ssp).name} --samples {sizes.samples} --evaluations {sizes.evaluations} "
-        f"--iterations {sizes.iterations} --stop-time {sizes.stop_time:g}"
-    )
-    lines = [
-        "# Robustness over the whole uncertainty box",
-        "",
-        f"Generated by `{cmd}` (this invocation: {wall:.0f} s of wall time on "
-        f"{sizes.jobs or 'all usable'} cores, continuing the campaigns and reusing the single runs stored in its "
-        f"work folder; the box's runs took {_cpu(corners_dir, interior_dir):.0f} s of CPU in all, summed from their "
-        "`timings.csv`). "
-        f"{sizes.stop_time:g} s runs: the pulse 2-8 s, the uncertainty from 5 s. Angles in degrees.",
-        "",
-        *box_lines,
-        f"![peak error over k_I, k_C]({fig.relative_to(docs).as_posix()})",
-        "",
-    ]
+    lines = _header(ssp, sizes, time.perf_counter() - t0, rows, cpu, search, single)
+    lines += [*box_lines, f"![peak error over k_I, k_C]({fig.relative_to(docs).as_posix()})", ""]
     if search is not None:
         lines += search_section(search)
-    lines += claims_section(rows, worst) + theorem_section(rows)
+    lines += claims_section(rows, worst) + law_section(rows, worst, ms, nominal) + theorem_section(rows)
     lines += margin_section(ms, noise, sizes.iterations) + settling_section(nominal)
     out = docs / "robustness.md"
     out.write_text("\n".join(lines).rstrip() + "\n")

@@ -8,6 +8,10 @@ derivative-free, handles a non-smooth objective (peaks, settling times, limits) 
 evaluations, which is what a co-simulation gives; ``polish`` (a local gradient search) is off: it would evaluate
 one point at a time outside the executors.
 
+The whole search (corners and every generation) is one executor session (``with executor:``): the worker
+processes, their loaded SSP, FMU instances and shared-prefix checkpoint serve every generation instead of being
+started again for each one (:mod:`campaigns.executor`); which worker runs an evaluation never changes its value.
+
 Resume: a search with the same spec is deterministic (seeded population, the same values fed back), so
 evaluation ``i`` of a resumed search is evaluation ``i`` of the interrupted one. Evaluations found in the journal
 with the same parameter values are taken from it instead of being run again; one with other values means the
@@ -34,11 +38,13 @@ from pathlib import Path
 
 import numpy as np
 
+from campaigns.checkpoint import AUTO as AUTO_CHECKPOINT
+from campaigns.checkpoint import CheckpointChoice, checkpoint_for
 from campaigns.errors import CampaignError
 from campaigns.run import make_executor, prepare_spec
 from campaigns.spec import CampaignSpec, Distribution
 from campaigns.store import CampaignFolder, write_atomic
-from campaigns.worker import RunTask, WorkerConfig
+from campaigns.worker import RunTask, WorkerConfig, load_sets
 
 SEARCH_FORMAT = 1
 CORNER_LIMIT = 10  # parameters: 2**10 = 1024 corner runs at most
@@ -129,6 +135,7 @@ class SearchOptions:
     overwrite: bool = False
     compare: str | None = None  # a campaign folder whose runs.csv worst is compared
     compare_variant: str | None = None
+    checkpoint: CheckpointChoice = AUTO_CHECKPOINT  # every evaluation from the shared prefix where derivable
 
 
 @dataclass
@@ -149,9 +156,10 @@ class SearchResult:
     campaign_run: int | None = None
     de_message: str = ""
     folder: Path = Path()
+    checkpoint: str = ""  # where the evaluations started from a checkpoint, or why not (not in worst.json)
 
     def to_json(self) -> str:
-        d = {k: (str(v) if isinstance(v, Path) else v) for k, v in asdict(self).items()}
+        d = {k: (str(v) if isinstance(v, Path) else v) for k, v in asdict(self).items() if k != "checkpoint"}
         return json.dumps(d, indent=2, sort_keys=True, default=float) + "\n"
 
     def text(self) -> str:
@@ -340,26 +348,31 @@ def run_worstcase(
     from scipy.optimize import differential_evolution
 
     spec, config = _prepare(ssp, spec)
-    config = replace(config, timeout=options.timeout)
+    plan, note = checkpoint_for(
+        ssp, load_sets(spec.parameter_sets), spec.names, [dict(spec.params)], spec.stop_time, spec.step,
+        options.checkpoint,
+    )  # fmt: skip
+    config = replace(config, timeout=options.timeout, checkpoint=plan)
     executor = make_executor(options.scheduler, options.jobs)
     folder = _open(output_dir, spec, options)
     try:
-        ev = Evaluator(spec, folder, executor, config)
-        corner_pts = corners(spec.bounds) if spec.corners else []
-        corner_vals = ev.evaluate(corner_pts) if corner_pts else []
-        popsize, maxiter = de_plan(spec.evaluations, len(spec.bounds), spec.popsize)
-        res = differential_evolution(
-            lambda x: 0.0,  # never called: the map evaluates (see Evaluator)
-            [(b.lo, b.hi) for b in spec.bounds],
-            popsize=popsize,
-            maxiter=maxiter,
-            tol=0.0,
-            seed=spec.seed,
-            polish=False,
-            init="latinhypercube",
-            updating="deferred",
-            workers=ev,
-        )
+        with executor:  # one session: the same workers (SSP loaded, checkpoint saved) for corners and generations
+            ev = Evaluator(spec, folder, executor, config)
+            corner_pts = corners(spec.bounds) if spec.corners else []
+            corner_vals = ev.evaluate(corner_pts) if corner_pts else []
+            popsize, maxiter = de_plan(spec.evaluations, len(spec.bounds), spec.popsize)
+            res = differential_evolution(
+                lambda x: 0.0,  # never called: the map evaluates (see Evaluator)
+                [(b.lo, b.hi) for b in spec.bounds],
+                popsize=popsize,
+                maxiter=maxiter,
+                tol=0.0,
+                seed=spec.seed,
+                polish=False,
+                init="latinhypercube",
+                updating="deferred",
+                workers=ev,
+            )
         result = _result(spec, ev, corner_pts, corner_vals, str(res.message))
     finally:
         folder.close()
@@ -367,7 +380,7 @@ def run_worstcase(
         folder.unlock()
     if options.compare:
         _compare(result, Path(options.compare), spec, options.compare_variant)
-    result.folder = folder.path
+    result.folder, result.checkpoint = folder.path, note
     write_atomic(folder.path / "worst.json", result.to_json())
     return result
 

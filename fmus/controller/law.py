@@ -18,15 +18,15 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from math import cos, sin
 from typing import NamedTuple
 
-from .kinematics import body_rates, euler_rates_tan, rate_product
+from . import kinematics, surfaces
 from .params import ControllerParams
-from .surfaces import SurfaceGains, channel_law, surface_gains
+from .surfaces import SurfaceGains, surface_gains
 
 Vec3 = tuple[float, float, float]
 
+_PI = math.pi
 _TWO_PI = 2.0 * math.pi
 
 
@@ -103,10 +103,10 @@ def control_acceleration(U: Vec3, phi: float, theta: float, c: LawConstants) -> 
     w1 = ia * U[0] + idd * U[2]
     w2 = ib * U[1]
     w3 = idd * U[0] + ic * U[2]
-    ct = cos(theta)
+    ct = math.cos(theta)
     if -_COS_THETA_MIN < ct < _COS_THETA_MIN:
         raise SingularAttitudeError(f"theta = {theta:.6g} rad is at +-90 deg, where P_X (eq. 6) is singular")
-    return euler_rates_tan(sin(phi), cos(phi), sin(theta) / ct, ct, w1, w2, w3)
+    return kinematics.euler_rates_tan(math.sin(phi), math.cos(phi), math.sin(theta) / ct, ct, w1, w2, w3)
 
 
 def drift_moment(X: Vec3, X_dot: Vec3, omega: Vec3, c: LawConstants) -> Vec3:
@@ -117,13 +117,13 @@ def drift_moment(X: Vec3, X_dot: Vec3, omega: Vec3, c: LawConstants) -> Vec3:
     """
     phi, theta = X[0], X[1]
     phid, thetad, psid = X_dot
-    sf, cf, st, ct = sin(phi), cos(phi), sin(theta), cos(theta)
+    sf, cf, st, ct = math.sin(phi), math.cos(phi), math.sin(theta), math.cos(theta)
     Ix, Iy, Iz, Ixz = c.inertia
     # w = P_X X' (equals omega when the inputs are consistent; eq. 8 is written with P_X X')
-    w1, w2, w3 = body_rates(sf, cf, st, ct, phid, thetad, psid)
+    w1, w2, w3 = kinematics.body_rates(sf, cf, st, ct, phid, thetad, psid)
     h1, h2, h3 = Ix * w1 - Ixz * w3, Iy * w2, Iz * w3 - Ixz * w1
     p, q, r = omega
-    v1, v2, v3 = rate_product(sf, cf, st, ct, phid, thetad, psid)
+    v1, v2, v3 = kinematics.rate_product(sf, cf, st, ct, phid, thetad, psid)
     return (
         q * h3 - r * h2 + Ix * v1 - Ixz * v3,
         r * h1 - p * h3 + Iy * v2,
@@ -133,9 +133,9 @@ def drift_moment(X: Vec3, X_dot: Vec3, omega: Vec3, c: LawConstants) -> Vec3:
 
 def wrap_angle(x: float) -> float:
     """Angle difference wrapped to [-pi, pi) [rad], so a yaw or roll error never takes the long way round."""
-    if -math.pi <= x < math.pi:
+    if -_PI <= x < _PI:
         return x  # exact: (x + pi) % 2pi - pi would round small errors to multiples of ulp(pi) = 4e-16
-    return (x + math.pi) % _TWO_PI - math.pi
+    return (x + _PI) % _TWO_PI - _PI
 
 
 def compute_control(
@@ -172,18 +172,18 @@ def compute_control(
     """
     k, inv_k, sg, sigma = c.k, c.inv_k, c.sg, c.sigma
     e = (wrap_angle(X[0] - r[0]), wrap_angle(X[1] - r[1]), wrap_angle(X[2] - r[2]))
-    s1, a1 = channel_law(k * e[0], k * (X_dot[0] - r_dot[0]), c.epsilon[0], sigma, sg)
-    s2, a2 = channel_law(k * e[1], k * (X_dot[1] - r_dot[1]), c.epsilon[1], sigma, sg)
-    s3, a3 = channel_law(k * e[2], k * (X_dot[2] - r_dot[2]), c.epsilon[2], sigma, sg)
+    s1, a1 = surfaces.channel_law(k * e[0], k * (X_dot[0] - r_dot[0]), c.epsilon[0], sigma, sg)
+    s2, a2 = surfaces.channel_law(k * e[1], k * (X_dot[1] - r_dot[1]), c.epsilon[1], sigma, sg)
+    s3, a3 = surfaces.channel_law(k * e[2], k * (X_dot[2] - r_dot[2]), c.epsilon[2], sigma, sg)
     x1 = r_ddot[0] + a1 * inv_k
     x2 = r_ddot[1] + a2 * inv_k
     x3 = r_ddot[2] + a3 * inv_k
     if c.use_eso:
         x1, x2, x3 = x1 - D_hat[0], x2 - D_hat[1], x3 - D_hat[2]
     phi, theta = X[0], X[1]
-    sf, cf, st, ct = sin(phi), cos(phi), sin(theta), cos(theta)
+    sf, cf, st, ct = math.sin(phi), math.cos(phi), math.sin(theta), math.cos(theta)
     # body angular acceleration P_X X''_des, then the moment I (.) of eq. (8)
-    v1, v2, v3 = body_rates(sf, cf, st, ct, x1, x2, x3)
+    v1, v2, v3 = kinematics.body_rates(sf, cf, st, ct, x1, x2, x3)
     Ix, Iy, Iz, Ixz = c.inertia
     U = (Ix * v1 - Ixz * v3, Iy * v2, Iz * v3 - Ixz * v1)
     if not c.use_eso:

@@ -16,8 +16,8 @@ and the law written with the real odd powers) are in ``tests/reference/surfaces.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
-from math import copysign
 
 
 @dataclass(frozen=True, slots=True)
@@ -85,16 +85,17 @@ def channel_law(e: float, e_dot: float, epsilon: float, sigma: float, sg: Surfac
     s, e_ddot : float
         Sliding variable (scaled units) and the error acceleration the law asks for (scaled units/s^2).
     """
+    p, q = sg.p, sg.q
     ae = abs(e)
     s = (
         e
-        + copysign(sg.gamma * ae**sg.q, e)
-        + copysign(sg.alpha * ae**sg.p, e)
-        + copysign(sg.inv_beta * abs(e_dot) ** sg.p, e_dot)
+        + math.copysign(sg.gamma * ae**q, e)
+        + math.copysign(sg.alpha * ae**p, e)
+        + math.copysign(sg.inv_beta * abs(e_dot) ** p, e_dot)
     )
-    gain = sg.k_lin + sg.k_q2 * ae ** (sg.p - 1.0) + sg.k_q3 * ae ** (sg.q - 1.0)
+    gain = sg.k_lin + sg.k_q2 * ae ** (p - 1.0) + sg.k_q3 * ae ** (q - 1.0)
     if sigma > 0.0:
         sw = s / (abs(s) + sigma)
     else:
         sw = float((s > 0.0) - (s < 0.0))
-    return s, -copysign(gain * abs(e_dot) ** sg.p_rate, e_dot) - epsilon * sw
+    return s, -math.copysign(gain * abs(e_dot) ** sg.p_rate, e_dot) - epsilon * sw

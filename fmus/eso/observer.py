@@ -19,8 +19,8 @@ them as functions (and a generic RK4) and ``tests/unit/test_eso.py`` checks the 
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
-from math import copysign
 
 from .params import EsoParams
 
@@ -62,10 +62,10 @@ def eso_gains(p: EsoParams) -> EsoGains:
 def substeps(h: float, max_substep: float) -> int:
     """Number of equal sub-steps no longer than ``max_substep`` in a communication step h [s] (at least 1)."""
     # the 1e-9 keeps h = 1e-3 with max_substep = 1e-3 at one sub-step despite rounding in h / max_substep
-    return max(1, math.ceil(h / max_substep - 1e-9))
+    return max(1, int(math.ceil(h / max_substep - 1e-9)))  # int(): C's ceil (compiled) is a double
 
 
-def rk4_channel(z: Vec3, y: float, a: float, n: int, dt: float, g: EsoGains) -> Vec3:
+def rk4_channel(z: Vec3, y: float, a: float, n, dt: float, g: EsoGains) -> Vec3:
     """Advance one channel's (z1, z2, z3) by ``n`` RK4 sub-steps of ``dt`` [s], y [rad] and a [rad/s^2] held.
 
     Observer (17) and fal inlined and unrolled (``tests/reference/observer.py`` has them as functions).
@@ -79,26 +79,26 @@ def rk4_channel(z: Vec3, y: float, a: float, n: int, dt: float, g: EsoGains) -> 
     for _ in range(n):
         e = z1 - y
         ae = abs(e)
-        f2 = e * lin2 if ae <= d2 else copysign(ae**al2, e)
-        f3 = e * lin3 if ae <= d3 else copysign(ae**al3, e)
+        f2 = e * lin2 if ae <= d2 else math.copysign(ae**al2, e)
+        f3 = e * lin3 if ae <= d3 else math.copysign(ae**al3, e)
         p1, p2, p3 = z2 - b1 * e, z3 - b2 * f2 + a, -b3 * f3
         s1, s2, s3 = z1 + half * p1, z2 + half * p2, z3 + half * p3
         e = s1 - y
         ae = abs(e)
-        f2 = e * lin2 if ae <= d2 else copysign(ae**al2, e)
-        f3 = e * lin3 if ae <= d3 else copysign(ae**al3, e)
+        f2 = e * lin2 if ae <= d2 else math.copysign(ae**al2, e)
+        f3 = e * lin3 if ae <= d3 else math.copysign(ae**al3, e)
         q1, q2, q3 = s2 - b1 * e, s3 - b2 * f2 + a, -b3 * f3
         s1, s2, s3 = z1 + half * q1, z2 + half * q2, z3 + half * q3
         e = s1 - y
         ae = abs(e)
-        f2 = e * lin2 if ae <= d2 else copysign(ae**al2, e)
-        f3 = e * lin3 if ae <= d3 else copysign(ae**al3, e)
+        f2 = e * lin2 if ae <= d2 else math.copysign(ae**al2, e)
+        f3 = e * lin3 if ae <= d3 else math.copysign(ae**al3, e)
         r1, r2, r3 = s2 - b1 * e, s3 - b2 * f2 + a, -b3 * f3
         s1, s2, s3 = z1 + dt * r1, z2 + dt * r2, z3 + dt * r3
         e = s1 - y
         ae = abs(e)
-        f2 = e * lin2 if ae <= d2 else copysign(ae**al2, e)
-        f3 = e * lin3 if ae <= d3 else copysign(ae**al3, e)
+        f2 = e * lin2 if ae <= d2 else math.copysign(ae**al2, e)
+        f3 = e * lin3 if ae <= d3 else math.copysign(ae**al3, e)
         t1, t2, t3 = s2 - b1 * e, s3 - b2 * f2 + a, -b3 * f3
         z1 += w * (p1 + 2.0 * (q1 + r1) + t1)
         z2 += w * (p2 + 2.0 * (q2 + r2) + t2)
@@ -111,7 +111,7 @@ def initial_state(y: Vec3) -> list[Vec3]:
     return [(float(yi), 0.0, 0.0) for yi in y]
 
 
-def step_observer(z: list[Vec3], y: Vec3, a: Vec3, h: float, g: EsoGains) -> list[Vec3]:
+def step_observer(z: Sequence[Vec3], y: Vec3, a: Vec3, h: float, g: EsoGains) -> list[Vec3]:
     """Advance the three channels (roll, pitch, yaw) over one communication step h [s]; new state."""
     n = substeps(h, g.max_substep)
     dt = h / n

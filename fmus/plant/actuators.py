@@ -54,7 +54,7 @@ def second_order_transition(h: float, omega: float, zeta: float) -> tuple[float,
     """
     a01, a10, a11 = h, -omega * omega * h, -2.0 * zeta * omega * h
     norm = max(abs(a01), abs(a10) + abs(a11))
-    s = max(0, math.ceil(math.log2(norm / 0.5))) if norm > 0.5 else 0
+    s = max(0, int(math.ceil(math.log2(norm / 0.5)))) if norm > 0.5 else 0  # int(): C's ceil is a double
     scale = 2.0**-s
     b01, b10, b11 = a01 * scale, a10 * scale, a11 * scale
     p00, p01, p10, p11 = 1.0, 0.0, 0.0, 1.0  # running sum

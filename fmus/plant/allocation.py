@@ -20,14 +20,12 @@ the side-switching transient) is not modelled by the allocator.
 
 from __future__ import annotations
 
-from math import asin as _asin
-from math import atan2 as _atan2
-from math import sqrt as _sqrt
+import math
 from typing import NamedTuple
 
+from . import atmosphere
 from .actuators import equivalent_time_constant
 from .aero import AeroConstants, effectiveness_matrix
-from .atmosphere import density
 
 N_VIRTUAL = 5
 _RCOND = 1e-6  # relative singular-value cut for the subset pseudo-inverses (rank-deficient subsets)
@@ -139,8 +137,8 @@ def allocate_moments(moment_cmd, x, d_now, tab: AllocatorTables, h: float) -> tu
      _, _, _, _, _, _, _, _, _, _, _, ks) = tab.aero  # fmt: skip
     u, v, w = x[0], x[1], x[2]
     V2 = u * u + v * v + w * w
-    V = _sqrt(V2)
-    alpha, beta, Q = _atan2(w, u), _asin(v / V), 0.5 * density(x[11]) * V2
+    V = math.sqrt(V2)
+    alpha, beta, Q = math.atan2(w, u), math.asin(v / V), 0.5 * atmosphere.density(x[11]) * V2
     half = 0.5 / V
     p_hat, q_hat, r_hat = x[3] * b * half, x[4] * c_A * half, x[5] * b * half
     QS = Q * S

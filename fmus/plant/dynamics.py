@@ -23,14 +23,11 @@ from __future__ import annotations
 import math
 from typing import NamedTuple
 
+from . import atmosphere, kinematics
 from .aero import AeroConstants, make_aero_constants
-from .atmosphere import density
-from .kinematics import euler_rates
 from .params import AircraftParams, inertia_tensor
 
 STATE_NAMES = ("u", "v", "w", "p", "q", "r", "phi", "theta", "psi", "x_N", "y_E", "h")
-
-_sin, _cos, _sqrt, _atan2, _asin = math.sin, math.cos, math.sqrt, math.atan2, math.asin
 
 
 class DynamicsConstants(NamedTuple):
@@ -116,16 +113,16 @@ def derivatives(t: float, x, d, k: DynamicsConstants) -> tuple[float, ...]:
     """
     u, v, w, p, q, r, phi, theta, psi, _, _, h = x
     m, g, thrust, (dx, dy, dz), inertia, _, mass_matrix_inv, a, aero_on = k
-    sphi, cphi, sth, cth = _sin(phi), _cos(phi), _sin(theta), _cos(theta)
+    sphi, cphi, sth, cth = math.sin(phi), math.cos(phi), math.sin(theta), math.cos(theta)
     if aero_on:
         (S, b, c_A, C_L0, C_Lalpha, C_Lq, C_D0, K_D, CY_beta, CY_p, CY_r, Cl_beta, Cl_p, Cl_r, Cm_0, Cm_alpha,
          Cm_q, Cn_beta, Cn_p, Cn_r, CL_ie, CL_oe, Cm_ie, Cm_oe, Cl_ie, Cl_oe, Cn_ie, Cn_oe, Cl_dr, Cn_dr, CD_dr,
          ks) = a  # fmt: skip
         vxz2 = u * u + w * w
         V2 = vxz2 + v * v
-        V = _sqrt(V2)
-        vxz = _sqrt(vxz2)
-        alpha, beta = _atan2(w, u), _asin(v / V)
+        V = math.sqrt(V2)
+        vxz = math.sqrt(vxz2)
+        alpha, beta = math.atan2(w, u), math.asin(v / V)
         half = 0.5 / V
         ph, qh, rh = p * b * half, q * c_A * half, r * b * half
         ie_l, ie_r, oe_l, oe_r, dr_l, dr_r = d
@@ -135,7 +132,7 @@ def derivatives(t: float, x, d, k: DynamicsConstants) -> tuple[float, ...]:
         CL = C_L0 + C_Lalpha * alpha + C_Lq * qh + CL_ie * sym_ie + CL_oe * sym_oe
         CD = C_D0 + K_D * CL * CL + CD_dr * (open_l + open_r)
         CY = CY_beta * beta + CY_p * ph + CY_r * rh
-        QS = 0.5 * density(h) * V2 * S
+        QS = 0.5 * atmosphere.density(h) * V2 * S
         ca, sa, cb, sb = u / vxz, w / vxz, vxz / V, v / V
         QSb, QSc = QS * b * ks, QS * c_A * ks
         Fx = QS * (CL * sa - CD * ca * cb) + thrust
@@ -170,8 +167,8 @@ def derivatives(t: float, x, d, k: DynamicsConstants) -> tuple[float, ...]:
     f4 = M - (r * Hx - p * Hz) - (w * Px - u * Pz)
     f5 = N - (p * Hy - q * Hx) - (u * Py - v * Px)
     c0, c1, c2, c3, c4, c5 = mass_matrix_inv
-    spsi, cpsi = _sin(psi), _cos(psi)
-    phi_dot, theta_dot, psi_dot = euler_rates(sphi, cphi, sth, cth, p, q, r)  # X_dot = P_X^-1 omega, eq. (6)
+    spsi, cpsi = math.sin(psi), math.cos(psi)
+    phi_dot, theta_dot, psi_dot = kinematics.euler_rates(sphi, cphi, sth, cth, p, q, r)  # X_dot = P_X^-1 omega, eq. (6)
     # accelerations M^-1 f (eq. 1), Euler rates, position of O (body -> NED)
     return (
         c0[0] * f0 + c0[1] * f1 + c0[2] * f2 + c0[3] * f3 + c0[4] * f4 + c0[5] * f5,

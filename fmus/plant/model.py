@@ -20,13 +20,9 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from math import asin as _asin
-from math import atan2 as _atan2
-from math import cos as _cos
-from math import sin as _sin
-from math import sqrt as _sqrt
 from typing import NamedTuple
 
+from . import atmosphere, dynamics, kinematics
 from .actuators import (
     ActuatorConstants,
     lag_factor,
@@ -37,14 +33,7 @@ from .actuators import (
 )
 from .aero import SURFACES
 from .allocation import AllocatorTables, allocate_moments, make_allocator
-from .atmosphere import density
-from .dynamics import (
-    STATE_NAMES,
-    DynamicsConstants,
-    derivatives,
-    make_dynamics_constants,
-)
-from .kinematics import euler_rates, rate_product
+from .dynamics import STATE_NAMES, DynamicsConstants, make_dynamics_constants
 from .params import AircraftParams, check_params
 from .trim import TrimResult, trim_aircraft, trim_state
 
@@ -152,7 +141,7 @@ def _delay_split(model: PlantModel, h: float) -> tuple[int, float]:
     split = model.cache.get(key)
     if split is None:
         m = model.params.delay_act / h
-        n = math.floor(m + 1e-9 * max(1.0, m))
+        n = int(math.floor(m + 1e-9 * max(1.0, m)))  # int(): C's floor (compiled) is a double
         f = m - n
         split = model.cache[key] = (n, f if f > 1e-9 * max(1.0, m) else 0.0)
     return split
@@ -190,15 +179,15 @@ def _transition(model: PlantModel, h: float):
 def rk4_step(t: float, x, h: float, d0, d_mid, d1, k: DynamicsConstants, k1=None) -> tuple[float, ...]:
     """One classic RK4 step of ``dynamics.derivatives`` with deflections d0, d_mid, d1 at t, t+h/2, t+h.
 
-    ``k1``: ``derivatives(t, x, d0, k)`` if the caller already has it (see :class:`Rates`). Returns the new
+    ``k1``: ``dynamics.derivatives(t, x, d0, k)`` if the caller already has it (see :class:`Rates`). Returns the new
     state (12 floats): x + h/6 (k1 + 2 (k2 + k3) + k4).
     """
     hh = 0.5 * h
     if k1 is None:
-        k1 = derivatives(t, x, d0, k)
-    k2 = derivatives(t + hh, _axpy(x, hh, k1), d_mid, k)
-    k3 = derivatives(t + hh, _axpy(x, hh, k2), d_mid, k)
-    k4 = derivatives(t + h, _axpy(x, h, k3), d1, k)
+        k1 = dynamics.derivatives(t, x, d0, k)
+    k2 = dynamics.derivatives(t + hh, _axpy(x, hh, k1), d_mid, k)
+    k3 = dynamics.derivatives(t + hh, _axpy(x, hh, k2), d_mid, k)
+    k4 = dynamics.derivatives(t + h, _axpy(x, h, k3), d1, k)
     return _rk4_sum(x, h / 6.0, k1, k2, k3, k4)
 
 
@@ -231,7 +220,7 @@ def _rk4_sum(x, h6: float, a, b, c, d) -> tuple[float, ...]:
 
 
 def step(
-    model: PlantModel, state: PlantState, t: float, h: float, command, factor: float | None = None, k1=None
+    model: PlantModel, state: PlantState, t: float, h: float, command, factor=None, k1=None
 ) -> PlantState:
     """Advance one substep [t, t+h] [s]; ``command``: (L, M, N) [N.m] with allocation, else 6 deflections.
 
@@ -265,7 +254,7 @@ def step(
 
 def substeps(model: PlantModel, dt: float) -> tuple[int, float]:
     """Number of RK4 substeps and their length for a communication step ``dt`` [s] (length <= max_substep)."""
-    n = max(1, math.ceil(dt / model.params.max_substep - 1e-9))
+    n = max(1, int(math.ceil(dt / model.params.max_substep - 1e-9)))  # int(): see _delay_split
     return n, dt / n
 
 
@@ -284,7 +273,7 @@ class Rates(NamedTuple):
 def rates_at(model: PlantModel, state: PlantState, t: float) -> Rates:
     """``dynamics.derivatives`` of ``state`` at time ``t`` [s] with the constants acting then."""
     k = constants_at(model, t)
-    return Rates(state, k, derivatives(t, state.x, state.delta, k))
+    return Rates(state, k, dynamics.derivatives(t, state.x, state.delta, k))
 
 
 def _known_rates(rates: Rates | None, state: PlantState, k: DynamicsConstants):
@@ -356,16 +345,16 @@ def outputs(model: PlantModel, state: PlantState, t: float, rates: Rates | None 
     k = constants_at(model, t)
     xd = _known_rates(rates, state, k)
     if xd is None:
-        xd = derivatives(t, x, d, k)
+        xd = dynamics.derivatives(t, x, d, k)
     u, v, w, p, q, r, phi, theta, psi, _, _, h = x
     phi_dot, theta_dot, psi_dot = xd[6], xd[7], xd[8]
-    sphi, cphi, sth, cth = _sin(phi), _cos(phi), _sin(theta), _cos(theta)
+    sphi, cphi, sth, cth = math.sin(phi), math.cos(phi), math.sin(theta), math.cos(theta)
     # X_ddot = P_X^-1 (omega_dot - P_X_dot X_dot), from differentiating eq. (6)
-    b1, b2, b3 = rate_product(sphi, cphi, sth, cth, phi_dot, theta_dot, psi_dot)
-    X1, X2, X3 = euler_rates(sphi, cphi, sth, cth, xd[3] - b1, xd[4] - b2, xd[5] - b3)
+    b1, b2, b3 = kinematics.rate_product(sphi, cphi, sth, cth, phi_dot, theta_dot, psi_dot)
+    X1, X2, X3 = kinematics.euler_rates(sphi, cphi, sth, cth, xd[3] - b1, xd[4] - b2, xd[5] - b3)
     V2 = u * u + v * v + w * w
-    V = _sqrt(V2)
-    alpha, beta, Q = _atan2(w, u), _asin(v / V), 0.5 * density(h) * V2
+    V = math.sqrt(V2)
+    alpha, beta, Q = math.atan2(w, u), math.asin(v / V), 0.5 * atmosphere.density(h) * V2
     nominal = model.nominal
     if nominal.aero_on:
         (S, b, c_A, _, _, _, _, _, _, _, _, Cl_beta, Cl_p, Cl_r, Cm_0, Cm_alpha, Cm_q, Cn_beta, Cn_p, Cn_r,
@@ -391,7 +380,7 @@ def outputs(model: PlantModel, state: PlantState, t: float, rates: Rates | None 
     w1 = j11 * U1 + j12 * U2 + j13 * U3
     w2 = j21 * U1 + j22 * U2 + j23 * U3
     w3 = j31 * U1 + j32 * U2 + j33 * U3
-    B1, B2, B3 = euler_rates(sphi, cphi, sth, cth, w1, w2, w3)
+    B1, B2, B3 = kinematics.euler_rates(sphi, cphi, sth, cth, w1, w2, w3)
     return (
         phi, theta, psi, p, q, r, phi_dot, theta_dot, psi_dot, u, v, w, V, alpha, beta, h,
         *d, *ctrl, U1, U2, U3, X1 - B1, X2 - B2, X3 - B3, nominal.thrust, model.trim.delta_e,

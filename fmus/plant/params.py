@@ -180,6 +180,12 @@ class AircraftParams:
     }
 
 
+# Eqs. (3)-(5): the uncertainty parameters act only from t_uncertainty on (model.constants_at and
+# uncertainty_fraction read them only for t >= t_uncertainty; the trim and the nominal model never do), so a run
+# is the same as a nominal one up to then whatever their values (tests/unit/test_plant_late_params.py).
+UNCERTAINTY_PARAMS = ("k_I", "k_C", "dx_cg", "dy_cg", "dz_cg", "t_uncertainty_ramp")
+
+
 def check_params(p: AircraftParams) -> list[str]:
     """Every problem with ``p``, one clear line each (empty list: the parameters are usable).
 

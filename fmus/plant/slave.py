@@ -7,6 +7,7 @@ Staged by ``fmus.build`` as ``ifntsm_plant_slave.py`` next to the core package `
 from __future__ import annotations
 
 import math
+import operator
 
 from ifntsm_plant.fmi_support import SlaveBase, Var, guard_hook, log_error, parameter_vars
 from ifntsm_plant.model import (
@@ -19,7 +20,7 @@ from ifntsm_plant.model import (
     outputs,
     rates_at,
 )
-from ifntsm_plant.params import AircraftParams, check_params
+from ifntsm_plant.params import UNCERTAINTY_PARAMS, AircraftParams, check_params
 from ifntsm_plant.trim import TrimError
 
 _SURFACE_TEXT = {
@@ -29,6 +30,7 @@ _SURFACE_TEXT = {
 _SURFACE_SIGN = {"ie": "trailing edge down > 0", "oe": "trailing edge down > 0", "dr": "opening |d| counts"}
 MOMENT_INPUTS = ("L_cmd", "M_cmd", "N_cmd")
 DEFLECTION_INPUTS = tuple(f"delta_{s}_cmd" for s in _SURFACE_TEXT)
+_moments, _deflections = operator.itemgetter(*MOMENT_INPUTS), operator.itemgetter(*DEFLECTION_INPUTS)  # of __dict__
 
 INPUTS = [
     Var(
@@ -78,6 +80,13 @@ for _s, _t in _SURFACE_TEXT.items():
 
 OUTPUTS = [Var(n, "output", *_OUTPUT_INFO[n]) for n in OUTPUT_NAMES]
 _STATE_KEY = "_plant_state"
+# The uncertainty of eqs. (3)-(5) acts only from t_uncertainty: its parameters are tunable, so that a master may
+# set them in step mode before then (a checkpoint of the common prefix, orchestrator.checkpoint), and ACTS_FROM
+# declares it in the modelDescription (fmus.build writes the annotation).
+LATE_PARAMS = UNCERTAINTY_PARAMS
+_late_values = operator.itemgetter(*LATE_PARAMS)  # of the instance dict (the parameters are plain attributes)
+_late_params = operator.attrgetter(*LATE_PARAMS)
+_MODELS_KEPT = 4  # built models kept per instance (trim included): a checkpoint's and the runs' from it
 
 class BwbAircraft(SlaveBase):
     """6-DoF blended-wing-body aircraft (eq. 1 with CG offset) with aerodynamics, actuators, control
@@ -91,8 +100,9 @@ class BwbAircraft(SlaveBase):
     author = "ifntsm-cosim developers"
     COMPONENT = "plant"
     PARAMS = AircraftParams
-    VARIABLES = parameter_vars(AircraftParams) + INPUTS + OUTPUTS
+    VARIABLES = parameter_vars(AircraftParams, tunable=LATE_PARAMS) + INPUTS + OUTPUTS
     HIDDEN_KEYS = (_STATE_KEY,)
+    ACTS_FROM = {"t_uncertainty": LATE_PARAMS}
     check_params = staticmethod(check_params)
 
     def __init__(self, **kwargs):
@@ -101,6 +111,8 @@ class BwbAircraft(SlaveBase):
         self._state = None
         self._rates = None  # derivative of _state at the last output time, reused by the next step
         self._steps = 0
+        self._late = None  # LATE_PARAMS values of _model: others set in step mode rebuild it at the next step
+        self._models = {}  # AircraftParams -> PlantModel, the last few built
 
     @guard_hook
     def enter_initialization_mode(self):
@@ -129,14 +141,39 @@ class BwbAircraft(SlaveBase):
 
     def _initialize(self, params: AircraftParams) -> None:
         self._model = None
-        self._model = build_model(params)
+        self._use_model(params)
         self._state = initial_state(self._model)
         self._rates = None
         self._steps = 0
         self._write_outputs(self._t0)
 
+    def _use_model(self, params: AircraftParams) -> None:
+        """Make the model of ``params`` current (built, or one of the last few built: the trim takes ~40 ms)."""
+        model = self._models.pop(params, None) or build_model(params)
+        self._models[params] = model
+        while len(self._models) > _MODELS_KEPT:
+            del self._models[next(iter(self._models))]
+        self._model, self._late = model, _late_params(params)
+
+    def _retune(self, t) -> bool:
+        """A tunable parameter was set in step mode: rebuild the model (False, logged: the values are invalid)."""
+        params = self.current_params()
+        problems = check_params(params)
+        if problems:
+            self.log_parameter_problems([f"{p} (set at t = {t:.6g} s)" for p in problems])
+            return False
+        try:
+            self._use_model(params)
+        except (TrimError, ValueError) as exc:
+            log_error(self, f"plant: {exc} (parameters set at t = {t:.6g} s)")
+            return False
+        self._rates = None
+        return True
+
     @guard_hook
     def do_step(self, current_time, step_size):
+        if _late_values(self.__dict__) != self._late and not self._retune(current_time):
+            return False
         command = self._command(current_time)
         if command is None:
             return False
@@ -151,9 +188,9 @@ class BwbAircraft(SlaveBase):
         return True
 
     def _command(self, t):
-        names = MOMENT_INPUTS if self._model.params.allocation else DEFLECTION_INPUTS
-        attrs = self.__dict__  # the inputs are plain attributes (fmi_support.FastRealAccess)
-        values = tuple([float(attrs[n]) for n in names])
+        allocation = self._model.params.allocation
+        names = MOMENT_INPUTS if allocation else DEFLECTION_INPUTS
+        values = (_moments if allocation else _deflections)(self.__dict__)  # plain float attributes: no float()
         total = sum(values)
         if total - total != 0.0:  # NaN or inf somewhere (one test instead of three or six on the hot path)
             for n, v in zip(names, values, strict=True):
@@ -188,7 +225,7 @@ class BwbAircraft(SlaveBase):
             return
         params = self.current_params()
         if self._model is None or params != self._model.params:  # fresh instance, or other parameter values
-            self._model = build_model(params)
+            self._use_model(params)
         x, delta, rate = (tuple(float(v) for v in hidden.get(key, ())) for key in ("x", "delta", "rate"))
         queue = tuple(tuple(float(v) for v in c) for c in hidden.get("queue", ()))
         self._state = PlantState(x, delta, rate, queue)

@@ -49,8 +49,9 @@ typedef struct {
 
 typedef const fmi2ValueReference *VRs; /* the value-reference arrays, "const fmi2ValueReference vr[]" */
 
-/* The 30 functions that take an instance and return fmi2Status; with fmi2Instantiate, fmi2FreeInstance,
- * fmi2GetVersion and fmi2GetTypesPlatform these are the 34 functions of an FMI 2.0 co-simulation binary. */
+/* 27 of the 30 functions that take an instance and return fmi2Status; with the special ones below (fmi2Reset,
+ * fmi2GetReal and fmi2SetReal, which have the shim's fast path, fmi2Instantiate, fmi2FreeInstance), fmi2GetVersion
+ * and fmi2GetTypesPlatform these are the 34 functions of an FMI 2.0 co-simulation binary. */
 #define SELFLOAD_FORWARDED(X)                                                                                        \
     X(fmi2SetDebugLogging, (fmi2Component c, fmi2Boolean on, size_t n, const fmi2String cat[]), (c, on, n, cat))       \
     X(fmi2SetupExperiment, (fmi2Component c, fmi2Boolean tol_set, fmi2Real tol, fmi2Real t0, fmi2Boolean stop_set,     \
@@ -59,12 +60,9 @@ typedef const fmi2ValueReference *VRs; /* the value-reference arrays, "const fmi
     X(fmi2EnterInitializationMode, (fmi2Component c), (c))                                                           \
     X(fmi2ExitInitializationMode, (fmi2Component c), (c))                                                            \
     X(fmi2Terminate, (fmi2Component c), (c))                                                                         \
-    X(fmi2Reset, (fmi2Component c), (c))                                                                             \
-    X(fmi2GetReal, (fmi2Component c, VRs vr, size_t n, fmi2Real v[]), (c, vr, n, v))                                 \
     X(fmi2GetInteger, (fmi2Component c, VRs vr, size_t n, fmi2Integer v[]), (c, vr, n, v))                           \
     X(fmi2GetBoolean, (fmi2Component c, VRs vr, size_t n, fmi2Boolean v[]), (c, vr, n, v))                           \
     X(fmi2GetString, (fmi2Component c, VRs vr, size_t n, fmi2String v[]), (c, vr, n, v))                             \
-    X(fmi2SetReal, (fmi2Component c, VRs vr, size_t n, const fmi2Real v[]), (c, vr, n, v))                           \
     X(fmi2SetInteger, (fmi2Component c, VRs vr, size_t n, const fmi2Integer v[]), (c, vr, n, v))                     \
     X(fmi2SetBoolean, (fmi2Component c, VRs vr, size_t n, const fmi2Boolean v[]), (c, vr, n, v))                     \
     X(fmi2SetString, (fmi2Component c, VRs vr, size_t n, const fmi2String v[]), (c, vr, n, v))                       \
@@ -94,7 +92,10 @@ typedef const fmi2ValueReference *VRs; /* the value-reference arrays, "const fmi
     X(fmi2Component, fmi2Instantiate,                                                                                \
       (fmi2String name, fmi2Type type, fmi2String guid, fmi2String resources, const fmi2CallbackFunctions *cb,       \
        fmi2Boolean visible, fmi2Boolean logging_on))                                                                 \
-    X(void, fmi2FreeInstance, (fmi2Component c))
+    X(void, fmi2FreeInstance, (fmi2Component c))                                                                     \
+    X(fmi2Status, fmi2Reset, (fmi2Component c))                                                                      \
+    X(fmi2Status, fmi2GetReal, (fmi2Component c, VRs vr, size_t n, fmi2Real v[]))                                    \
+    X(fmi2Status, fmi2SetReal, (fmi2Component c, VRs vr, size_t n, const fmi2Real v[]))
 
 #endif
 
@@ -119,13 +120,51 @@ SELFLOAD_EXPORT fmi2Component fmi2Instantiate(fmi2String name, fmi2Type type, fm
             selfload_log_stderr(problem);
         return NULL;
     }
-    return original.fmi2Instantiate(name, type, guid, resources, cb, visible, logging_on);
+    fast_expect(NULL);
+    return fast_adopted(original.fmi2Instantiate(name, type, guid, resources, cb, visible, logging_on));
 }
 
 SELFLOAD_EXPORT void fmi2FreeInstance(fmi2Component c)
 {
+    fast_forget(c);
     if (original.fmi2FreeInstance)
         original.fmi2FreeInstance(c);
+}
+
+/* pythonfmu's reset makes a new Python instance: the fast path follows it (or ends, if the reset fails). */
+SELFLOAD_EXPORT fmi2Status fmi2Reset(fmi2Component c)
+{
+    fmi2Status st;
+    if (!original.fmi2Reset)
+        return fmi2Error;
+    fast_expect(c);
+    st = original.fmi2Reset(c);
+    if (st <= fmi2Warning)
+        fast_adopt(c);
+    return st;
+}
+
+/* The fast path (selfload.c), else pythonfmu's. */
+SELFLOAD_EXPORT fmi2Status fmi2GetReal(fmi2Component c, VRs vr, size_t n, fmi2Real v[])
+{
+    fmi2Status st;
+    if (fast_get(c, vr, n, v))
+        return fmi2OK;
+    st = original.fmi2GetReal ? original.fmi2GetReal(c, vr, n, v) : fmi2Error;
+    if (st >= fmi2Error && fast_count)
+        fast_forget(c);
+    return st;
+}
+
+SELFLOAD_EXPORT fmi2Status fmi2SetReal(fmi2Component c, VRs vr, size_t n, const fmi2Real v[])
+{
+    fmi2Status st;
+    if (fast_set(c, vr, n, v))
+        return fmi2OK;
+    st = original.fmi2SetReal ? original.fmi2SetReal(c, vr, n, v) : fmi2Error;
+    if (st >= fmi2Error && fast_count)
+        fast_forget(c);
+    return st;
 }
 
 #endif

@@ -63,8 +63,9 @@ typedef const fmi3ValueReference *VRs3; /* "const fmi3ValueReference valueRefere
     X(fmi3Get##T, (fmi3Instance c, VRs3 vr, size_t n, fmi3##T v[], size_t nv), (c, vr, n, v, nv))                   \
     X(fmi3Set##T, (fmi3Instance c, VRs3 vr, size_t n, const fmi3##T v[], size_t nv), (c, vr, n, v, nv))
 
-/* The 70 functions that take an instance and return fmi3Status; with the three instantiate functions,
- * fmi3FreeInstance and fmi3GetVersion these are the 75 functions of the FMI 3.0 API. */
+/* 67 of the 70 functions that take an instance and return fmi3Status; with the special ones below (fmi3Reset,
+ * fmi3GetFloat64 and fmi3SetFloat64, which have the shim's fast path, the three instantiate functions,
+ * fmi3FreeInstance) and fmi3GetVersion these are the 75 functions of the FMI 3.0 API. */
 #define SELFLOAD_FORWARDED(X)                                                                                        \
     X(fmi3SetDebugLogging, (fmi3Instance c, fmi3Boolean on, size_t n, const fmi3String cat[]), (c, on, n, cat))        \
     X(fmi3EnterInitializationMode, (fmi3Instance c, fmi3Boolean tol_set, fmi3Float64 tol, fmi3Float64 t0,             \
@@ -73,9 +74,7 @@ typedef const fmi3ValueReference *VRs3; /* "const fmi3ValueReference valueRefere
     X(fmi3ExitInitializationMode, (fmi3Instance c), (c))                                                             \
     X(fmi3EnterEventMode, (fmi3Instance c), (c))                                                                     \
     X(fmi3Terminate, (fmi3Instance c), (c))                                                                          \
-    X(fmi3Reset, (fmi3Instance c), (c))                                                                              \
     SELFLOAD_FMI3_GETSET(X, Float32)                                                                                 \
-    SELFLOAD_FMI3_GETSET(X, Float64)                                                                                 \
     SELFLOAD_FMI3_GETSET(X, Int8)                                                                                    \
     SELFLOAD_FMI3_GETSET(X, UInt8)                                                                                   \
     SELFLOAD_FMI3_GETSET(X, Int16)                                                                                   \
@@ -167,7 +166,10 @@ typedef const fmi3ValueReference *VRs3; /* "const fmi3ValueReference valueRefere
     X(fmi3Instance, fmi3InstantiateScheduledExecution,                                                               \
       (SELFLOAD_FMI3_INSTANTIATE_COMMON, fmi3InstanceEnvironment env, fmi3LogMessageCallback log,                    \
        fmi3ClockUpdateCallback clock, fmi3LockPreemptionCallback lock_cb, fmi3UnlockPreemptionCallback unlock_cb))         \
-    X(void, fmi3FreeInstance, (fmi3Instance c))
+    X(void, fmi3FreeInstance, (fmi3Instance c))                                                                      \
+    X(fmi3Status, fmi3Reset, (fmi3Instance c))                                                                       \
+    X(fmi3Status, fmi3GetFloat64, (fmi3Instance c, VRs3 vr, size_t n, fmi3Float64 v[], size_t nv))                   \
+    X(fmi3Status, fmi3SetFloat64, (fmi3Instance c, VRs3 vr, size_t n, const fmi3Float64 v[], size_t nv))
 
 #endif
 
@@ -198,8 +200,10 @@ SELFLOAD_EXPORT fmi3Instance fmi3InstantiateCoSimulation(SELFLOAD_FMI3_INSTANTIA
 {
     if (!selfload_ready3(env, log))
         return NULL;
-    return original.fmi3InstantiateCoSimulation(name, token, resources, visible, logging_on, event_mode,
-                                                early_return, intermediate, n_intermediate, env, log, update);
+    fast_expect(NULL);
+    return fast_adopted(original.fmi3InstantiateCoSimulation(name, token, resources, visible, logging_on,
+                                                             event_mode, early_return, intermediate,
+                                                             n_intermediate, env, log, update));
 }
 
 SELFLOAD_EXPORT fmi3Instance fmi3InstantiateModelExchange(SELFLOAD_FMI3_INSTANTIATE_COMMON,
@@ -207,7 +211,8 @@ SELFLOAD_EXPORT fmi3Instance fmi3InstantiateModelExchange(SELFLOAD_FMI3_INSTANTI
 {
     if (!selfload_ready3(env, log))
         return NULL;
-    return original.fmi3InstantiateModelExchange(name, token, resources, visible, logging_on, env, log);
+    fast_expect(NULL);
+    return fast_adopted(original.fmi3InstantiateModelExchange(name, token, resources, visible, logging_on, env, log));
 }
 
 SELFLOAD_EXPORT fmi3Instance fmi3InstantiateScheduledExecution(SELFLOAD_FMI3_INSTANTIATE_COMMON,
@@ -219,14 +224,52 @@ SELFLOAD_EXPORT fmi3Instance fmi3InstantiateScheduledExecution(SELFLOAD_FMI3_INS
 {
     if (!selfload_ready3(env, log))
         return NULL;
-    return original.fmi3InstantiateScheduledExecution(name, token, resources, visible, logging_on, env, log, clock,
-                                                      lock_cb, unlock_cb);
+    fast_expect(NULL);
+    return fast_adopted(original.fmi3InstantiateScheduledExecution(name, token, resources, visible, logging_on, env,
+                                                                   log, clock, lock_cb, unlock_cb));
 }
 
 SELFLOAD_EXPORT void fmi3FreeInstance(fmi3Instance c)
 {
+    fast_forget(c);
     if (original.fmi3FreeInstance)
         original.fmi3FreeInstance(c);
+}
+
+/* pythonfmu3's reset makes a new Python instance: the fast path follows it (or ends, if the reset fails). */
+SELFLOAD_EXPORT fmi3Status fmi3Reset(fmi3Instance c)
+{
+    fmi3Status st;
+    if (!original.fmi3Reset)
+        return fmi3Error;
+    fast_expect(c);
+    st = original.fmi3Reset(c);
+    if (st <= fmi3Warning)
+        fast_adopt(c);
+    return st;
+}
+
+/* The fast path (selfload.c) when every value reference names one scalar, else pythonfmu3's. */
+SELFLOAD_EXPORT fmi3Status fmi3GetFloat64(fmi3Instance c, VRs3 vr, size_t n, fmi3Float64 v[], size_t nv)
+{
+    fmi3Status st;
+    if (nv == n && fast_get(c, vr, n, v))
+        return fmi3OK;
+    st = original.fmi3GetFloat64 ? original.fmi3GetFloat64(c, vr, n, v, nv) : fmi3Error;
+    if (st >= fmi3Error && fast_count)
+        fast_forget(c);
+    return st;
+}
+
+SELFLOAD_EXPORT fmi3Status fmi3SetFloat64(fmi3Instance c, VRs3 vr, size_t n, const fmi3Float64 v[], size_t nv)
+{
+    fmi3Status st;
+    if (nv == n && fast_set(c, vr, n, v))
+        return fmi3OK;
+    st = original.fmi3SetFloat64 ? original.fmi3SetFloat64(c, vr, n, v, nv) : fmi3Error;
+    if (st >= fmi3Error && fast_count)
+        fast_forget(c);
+    return st;
 }
 
 #endif

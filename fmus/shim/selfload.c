@@ -8,8 +8,9 @@
  * that compiled extension modules, the standard library's and numpy's, resolve their symbols), starts the
  * interpreter with its home set (unless the process already runs one), runs the FMU's bootstrap (numpy on
  * sys.path), then loads the original binary, binaries/linux64/pythonfmu/<id>.so, with RTLD_LOCAL and forwards
- * every FMI call to it. GetVersion (and the edition's other instance-free queries) are answered here, before any
- * Python exists. With no usable Python, instantiation fails with one message naming what was searched; the shim
+ * every FMI call to it, but for the real gets and sets of a slave that offers its attribute table (the fast path
+ * below). GetVersion (and the edition's other instance-free queries) are answered here, before any Python
+ * exists. With no usable Python, instantiation fails with one message naming what was searched; the shim
  * never exits the host.
  *
  * Search order for libpython (the first that works wins; docs/other-tools.md):
@@ -40,6 +41,7 @@
 #include <stdlib.h>
 #include <string.h>
 #include <sys/stat.h>
+#include <sys/types.h>
 #include <wchar.h>
 
 #define SELFLOAD_EXPORT __attribute__((visibility("default")))
@@ -80,8 +82,19 @@ static const struct {
     void **slot;
 } slots[] = {SELFLOAD_FORWARDED(SLOT_FORWARD) SELFLOAD_SPECIAL(SLOT_SPECIAL)};
 
+static void fast_forget(void *c);
+static int fast_count; /* instances with a fast path (a hint read without the GIL; changed with it) */
+
+/* A forwarded call that fails (error, fatal) ends the instance's fast path: pythonfmu has then released its
+ * references to the Python slave, and from there on every call goes to pythonfmu as it would without the shim. */
 #define DEFINE_FORWARD(name, params, args)                                                                          \
-    SELFLOAD_EXPORT SELFLOAD_STATUS name params { return original.name ? original.name args : SELFLOAD_ERROR; }
+    SELFLOAD_EXPORT SELFLOAD_STATUS name params                                                                     \
+    {                                                                                                               \
+        SELFLOAD_STATUS st = original.name ? original.name args : SELFLOAD_ERROR;                                   \
+        if (st >= SELFLOAD_ERROR && fast_count)                                                                     \
+            fast_forget(c);                                                                                         \
+        return st;                                                                                                  \
+    }
 SELFLOAD_FORWARDED(DEFINE_FORWARD)
 
 /* ---------------------------------------------------------------------------------------------- state */
@@ -410,6 +423,269 @@ static int load_original(char *message, size_t size)
     return 1;
 }
 
+/* ---------------------------------------------------------------------------------------- the fast path
+ *
+ * pythonfmu answers fmi2GetReal/fmi2SetReal (FMI 3.0: fmi3GetFloat64/fmi3SetFloat64) by building a Python list
+ * of the value references (and one of the values), calling the slave's get_real/set_real by name, converting
+ * the result and flushing the log queue: 10-20 k instructions per call. A slave of this project keeps its Real
+ * values as plain attributes in its instance dict, and its get_real/set_real (FastRealAccess, fmus/slave_common.py)
+ * do nothing but read or write that dict. For such a slave the shim reads and writes the dict itself, with the
+ * GIL held, running no Python code: the same values, no log message, status OK, as pythonfmu would give.
+ *
+ * How the shim learns of the slave: before it forwards an instantiation (or a reset, which makes a new Python
+ * instance) it makes sure the dict sys._selfload_slaves exists and holds nothing for this thread; the slave's
+ * __init__ (slave_common.offer_fast_access) leaves there, under its thread's identity, the tuple
+ * (instance dict, names, settable, get hooks, set hooks, slave): names[vr] / settable[vr] is the attribute of
+ * Real value reference vr that get / set may use (None: not that way), the hooks are the method names whose
+ * instance-level override (a slave's temporary get_real of initialization mode) turns the fast path off for the
+ * call. A slave that offers nothing (pythonfmu's own, a user's) is forwarded as before.
+ *
+ * Every call that is not plain falls back to pythonfmu, whole: a value reference without a name, an attribute
+ * missing or not a float, an overridden hook, nValues != nvr, any C API failure. Setting stops before it writes
+ * when a name is missing; a failure while writing forwards the whole call, which writes the same values again.
+ */
+
+#define FAST_REGISTRY "_selfload_slaves"
+#define FAST_MAX 64 /* instances with a fast path per FMU binary; more are forwarded */
+
+typedef struct {
+    void *(*SysGetObject)(const char *);
+    int (*SysSetObject)(const char *, void *);
+    void *(*DictNew)(void);
+    void *(*DictGetItem)(void *, void *);
+    int (*DictSetItem)(void *, void *, void *);
+    int (*DictDelItem)(void *, void *);
+    void *(*LongFromUnsignedLong)(unsigned long);
+    unsigned long (*ThreadGetIdent)(void);
+    void *(*FloatFromDouble)(double);
+    double (*FloatAsDouble)(void *);
+    int (*IsInstance)(void *, void *);
+    ssize_t (*TupleSize)(void *); /* Py_ssize_t */
+    void *(*TupleGetItem)(void *, ssize_t);
+    void (*ErrClear)(void);
+    void (*IncRef)(void *);
+    void (*DecRef)(void *);
+    int (*GILStateEnsure)(void);
+    void (*GILStateRelease)(int);
+    void *FloatType, *UnicodeType, *None;
+} FastApi;
+
+typedef struct {
+    void *component;                  /* the original binary's instance: the key */
+    void *entry;                      /* the offered tuple (strong reference: keeps what it holds alive) */
+    void *attrs, *names, *settable;   /* borrowed from entry */
+    void *get_hooks, *set_hooks;      /* borrowed from entry */
+    ssize_t n_names, n_settable;
+} Fast;
+
+static FastApi fpy;
+static int fast_ready;     /* fpy resolved */
+static Fast fast[FAST_MAX]; /* changed and read with the GIL held */
+
+static void fast_api_init(void)
+{
+#define FAST_RESOLVE(field, symbol) ((*(void **)&fpy.field = dlsym(RTLD_DEFAULT, symbol)) != NULL)
+    fast_ready = FAST_RESOLVE(SysGetObject, "PySys_GetObject") && FAST_RESOLVE(SysSetObject, "PySys_SetObject") &&
+                 FAST_RESOLVE(DictNew, "PyDict_New") && FAST_RESOLVE(DictGetItem, "PyDict_GetItem") &&
+                 FAST_RESOLVE(DictSetItem, "PyDict_SetItem") && FAST_RESOLVE(DictDelItem, "PyDict_DelItem") &&
+                 FAST_RESOLVE(LongFromUnsignedLong, "PyLong_FromUnsignedLong") &&
+                 FAST_RESOLVE(ThreadGetIdent, "PyThread_get_thread_ident") &&
+                 FAST_RESOLVE(FloatFromDouble, "PyFloat_FromDouble") &&
+                 FAST_RESOLVE(FloatAsDouble, "PyFloat_AsDouble") && FAST_RESOLVE(IsInstance, "PyObject_IsInstance") &&
+                 FAST_RESOLVE(TupleSize, "PyTuple_Size") && FAST_RESOLVE(TupleGetItem, "PyTuple_GetItem") &&
+                 FAST_RESOLVE(ErrClear, "PyErr_Clear") && FAST_RESOLVE(IncRef, "Py_IncRef") &&
+                 FAST_RESOLVE(DecRef, "Py_DecRef") && FAST_RESOLVE(GILStateEnsure, "PyGILState_Ensure") &&
+                 FAST_RESOLVE(GILStateRelease, "PyGILState_Release") && FAST_RESOLVE(FloatType, "PyFloat_Type") &&
+                 FAST_RESOLVE(UnicodeType, "PyUnicode_Type") &&
+                 FAST_RESOLVE(None, "_Py_NoneStruct");
+#undef FAST_RESOLVE
+}
+
+/* The slot of instance c (NULL: a free slot), or NULL. */
+static Fast *fast_find(void *c)
+{
+    for (int i = 0; i < FAST_MAX; i++)
+        if (fast[i].component == c)
+            return &fast[i];
+    return NULL;
+}
+
+/* Drop the fast path of instance c (GIL held). */
+static void fast_drop(void *c)
+{
+    Fast *f = c ? fast_find(c) : NULL;
+    if (f) {
+        fpy.DecRef(f->entry);
+        memset(f, 0, sizeof *f);
+        fast_count--;
+    }
+}
+
+static void fast_forget(void *c)
+{
+    int gil;
+    if (!fast_ready || !fast_count)
+        return;
+    gil = fpy.GILStateEnsure();
+    fast_drop(c);
+    fpy.GILStateRelease(gil);
+}
+
+/* This thread's key in sys._selfload_slaves (a new reference, or NULL). */
+static void *fast_key(void) { return fpy.LongFromUnsignedLong(fpy.ThreadGetIdent()); }
+
+/* Before an instantiation or reset through the original binary: the registry exists, this thread's slot is empty
+ * (a slot a slave of another binary left would otherwise be taken for this one's); c's old fast path is gone. */
+static void fast_expect(void *c)
+{
+    void *registry, *key;
+    int gil;
+    if (!fast_ready)
+        return;
+    gil = fpy.GILStateEnsure();
+    fast_drop(c);
+    registry = fpy.SysGetObject(FAST_REGISTRY);
+    if (!registry) {
+        void *fresh = fpy.DictNew();
+        if (fresh) {
+            fpy.SysSetObject(FAST_REGISTRY, fresh);
+            fpy.DecRef(fresh);
+        }
+        registry = fpy.SysGetObject(FAST_REGISTRY);
+    }
+    if (registry && (key = fast_key())) {
+        if (fpy.DictGetItem(registry, key))
+            fpy.DictDelItem(registry, key);
+        fpy.DecRef(key);
+    }
+    fpy.ErrClear();
+    fpy.GILStateRelease(gil);
+}
+
+/* Is t a tuple of str and None only? (PyTuple_Size of anything but a tuple fails.) Checked once, so that a
+ * lookup never hashes or compares anything but a str. */
+static int fast_names(void *t)
+{
+    ssize_t n = t ? fpy.TupleSize(t) : -1;
+    for (ssize_t i = 0; i < n; i++) {
+        void *item = fpy.TupleGetItem(t, i);
+        if (item != fpy.None && fpy.IsInstance(item, fpy.UnicodeType) != 1)
+            return 0;
+    }
+    return n >= 0;
+}
+
+/* After a successful instantiation or reset: take the tuple this thread's slave offered, if any. */
+static void fast_adopt(void *c)
+{
+    void *registry, *key, *entry = NULL;
+    Fast *f = NULL;
+    int gil;
+    if (!fast_ready)
+        return;
+    gil = fpy.GILStateEnsure();
+    registry = fpy.SysGetObject(FAST_REGISTRY); /* the slot is emptied even when the instantiation failed */
+    if (registry && (key = fast_key())) {
+        if ((entry = fpy.DictGetItem(registry, key))) {
+            fpy.IncRef(entry);
+            fpy.DictDelItem(registry, key);
+        }
+        fpy.DecRef(key);
+    }
+    if (c && entry && fpy.TupleSize(entry) == 6 && !fast_find(c))
+        f = fast_find(NULL); /* a free slot */
+    if (f) {
+        f->attrs = fpy.TupleGetItem(entry, 0);
+        f->names = fpy.TupleGetItem(entry, 1);
+        f->settable = fpy.TupleGetItem(entry, 2);
+        f->get_hooks = fpy.TupleGetItem(entry, 3);
+        f->set_hooks = fpy.TupleGetItem(entry, 4);
+        if (f->attrs && fast_names(f->names) && fast_names(f->settable) && fast_names(f->get_hooks) &&
+            fast_names(f->set_hooks)) {
+            f->n_names = fpy.TupleSize(f->names);
+            f->n_settable = fpy.TupleSize(f->settable);
+            f->component = c;
+            f->entry = entry;
+            entry = NULL;
+            fast_count++;
+        } else {
+            memset(f, 0, sizeof *f);
+        }
+    }
+    if (entry)
+        fpy.DecRef(entry);
+    fpy.ErrClear();
+    fpy.GILStateRelease(gil);
+}
+
+/* fast_adopt(c), then c: for the instantiate functions. */
+static void *fast_adopted(void *c)
+{
+    fast_adopt(c);
+    return c;
+}
+
+/* Is one of the hooks overridden in the instance dict? */
+static int fast_overridden(const Fast *f, void *hooks)
+{
+    ssize_t n = fpy.TupleSize(hooks);
+    for (ssize_t i = 0; i < n; i++)
+        if (fpy.DictGetItem(f->attrs, fpy.TupleGetItem(hooks, i)))
+            return 1;
+    return 0;
+}
+
+/* values[i] = attrs[names[vr[i]]] for every i; 1 if done, 0 to forward the call. */
+static int fast_get(void *c, const unsigned int *vr, size_t n, double *values)
+{
+    Fast *f;
+    int gil, done = 0;
+    if (!fast_count || !c)
+        return 0;
+    gil = fpy.GILStateEnsure();
+    if ((f = fast_find(c)) && !fast_overridden(f, f->get_hooks)) {
+        size_t i = 0;
+        for (; i < n; i++) {
+            void *name, *value;
+            if ((ssize_t)vr[i] >= f->n_names || (name = fpy.TupleGetItem(f->names, (ssize_t)vr[i])) == fpy.None ||
+                !(value = fpy.DictGetItem(f->attrs, name)) || fpy.IsInstance(value, fpy.FloatType) != 1)
+                break;
+            values[i] = fpy.FloatAsDouble(value); /* a float (or subclass): its double, no Python code */
+        }
+        done = i == n;
+    }
+    fpy.ErrClear();
+    fpy.GILStateRelease(gil);
+    return done;
+}
+
+/* attrs[settable[vr[i]]] = values[i] for every i; 1 if done, 0 to forward the call (then nothing was written,
+ * or the forwarded call writes the same values again). */
+static int fast_set(void *c, const unsigned int *vr, size_t n, const double *values)
+{
+    Fast *f;
+    int gil, done = 0;
+    if (!fast_count || !c)
+        return 0;
+    gil = fpy.GILStateEnsure();
+    if ((f = fast_find(c)) && !fast_overridden(f, f->set_hooks)) {
+        size_t i = 0;
+        for (; i < n; i++)
+            if ((ssize_t)vr[i] >= f->n_settable || fpy.TupleGetItem(f->settable, (ssize_t)vr[i]) == fpy.None)
+                break;
+        done = i == n;
+        for (i = 0; done && i < n; i++) {
+            void *value = fpy.FloatFromDouble(values[i]);
+            done = value && fpy.DictSetItem(f->attrs, fpy.TupleGetItem(f->settable, (ssize_t)vr[i]), value) == 0;
+            if (value)
+                fpy.DecRef(value);
+        }
+    }
+    fpy.ErrClear();
+    fpy.GILStateRelease(gil);
+    return done;
+}
+
 /* Everything before the first instantiation, once per process (retried after a failure). NULL or a message. */
 const char *selfload_prepare(void)
 {
@@ -450,6 +726,7 @@ const char *selfload_prepare(void)
         snprintf(problem, sizeof problem, "%s: %s", model_id, detail);
     } else {
         ready = 1;
+        fast_api_init();
     }
     pthread_mutex_unlock(&lock);
     return ready ? NULL : problem;

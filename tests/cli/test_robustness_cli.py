@@ -49,3 +49,21 @@ def test_worstcase_errors(ssp, tmp_path, capsys):
     assert main(args(ssp, tmp_path / "b", "--over", "gain.nosuch=0,1")) == 1
     assert "nosuch" in capsys.readouterr().err
     assert main(["robustness", "--samples", "0"]) == 2
+
+
+def test_robustness_help_states_the_laws_sizes_and_run_counts(capsys):
+    from orchestrator.cli import build_parser
+    from studies.robustness_report import Sizes, planned_runs
+
+    args = build_parser().parse_args(["robustness"])
+    assert (args.samples, args.evaluations, args.iterations, args.stop_time) == (100, 2000, 6, 10.0)
+    assert Sizes(args.samples, args.evaluations, args.iterations, None, args.stop_time) == Sizes()
+    assert main(["robustness", "--help"]) == 0
+    text = " ".join(capsys.readouterr().out.split())  # argparse's line breaks do not matter
+    assert "IFNTSM, FNTSM and NTSM, each with and without the observer" in text
+    n = planned_runs(Sizes())  # the defaults the parser gives
+    assert f"make {n['box']} box runs (6 variants" in text and "x (32 corners + 100 interior samples)" in text
+    assert f"{n['search']} evaluations of the worst-case search" in text
+    assert f"at most {n['single']} single runs" in text and f"about {round(sum(n.values()), -3)} runs" in text
+    tiny = planned_runs(Sizes(samples=4, evaluations=20, iterations=2))
+    assert "--samples 4 --evaluations 20 --iterations 2" in text and f"# at most {sum(tiny.values())} runs" in text

@@ -13,6 +13,7 @@ import zipfile
 import pytest
 
 from fmus.build import FMUS, bundled_sources
+from fmus.compile import ext_suffix
 from fmus.export import imported_names, module_name
 
 PYTHONFMU_ADDS = "resources/pythonfmu/"  # pythonfmu's own runtime, bundled by pythonfmu
@@ -54,6 +55,7 @@ def _reached(entries: dict[str, bytes], slave: str, package: str) -> tuple[set[s
 def test_fmu_carries_exactly_its_listed_modules(build_fmu, name):
     spec = FMUS[name]
     entries, slave = _bundle(build_fmu(name))
+    entries = {n: b for n, b in entries.items() if not n.endswith(ext_suffix())}  # test_compiled_cores.py
     listed = bundled_sources(spec)
     assert set(entries) == {f"resources/{n}" for n in listed}, "resources/ differs from FmuSpec's list"
     for archive_name, source in listed.items():

@@ -54,8 +54,8 @@ def test_fmi3_edition_carries_the_same_cores_in_its_own_package(build_fmu, build
         core3 = {n.split("/", 2)[2]: z3.read(n) for n in z3.namelist() if n.startswith(f"resources/{pkg}_fmi3/")}
         assert not [n for n in z3.namelist() if n.startswith(("sources/", f"resources/{pkg}/"))]
     assert set(core3) == set(core2) | {"slave.py"}
-    for module in set(core2) - {"fmi_support.py"}:
-        assert core3[module] == core2[module], module
+    for module in {m for m in core2 if m.endswith(".py")} - {"fmi_support.py"}:
+        assert core3[module] == core2[module], module  # extensions differ: each compiled under its package's name
     assert b"Fmi3Slave" in core3["fmi_support.py"] and f"{pkg}_fmi3.".encode() in core3["slave.py"]
 
 

@@ -181,3 +181,107 @@ def test_bisection_reports_a_law_failing_at_the_nominal_value_and_failed_box_run
     bad = dict(_row("NTSM", "interior-1", 7, float("nan"), dx_cg=-0.5), status="failed", error="plant: theta 90; x")
     lines, _ = rr.box_section([bad])
     assert "| NTSM | k_I +0.00, k_C +0.00, dx -0.50, dy +0.00, dz +0.00 | plant: theta 90 |" in "\n".join(lines)
+
+
+def test_box_variants_are_the_three_laws_with_and_without_the_observer():
+    from fmus.controller.params import LAW_NAMES
+    from fmus.controller.surfaces import surface_gains
+
+    labels = [v.label for v in box.BOX_VARIANTS]
+    assert labels == ["IFNTSM-ESO", "IFNTSM", "FNTSM-ESO", "FNTSM", "NTSM-ESO", "NTSM"]
+    for v in box.BOX_VARIANTS:
+        p = dict(v.params)
+        law = next(name for name, code in box.LAWS if code == p["controller.law"])
+        assert v.label == box.variant_label(law, p["controller.use_eso"] == "true")
+        assert LAW_NAMES[int(p["controller.law"])] == law
+    # FNTSM, the controller's law 1: eq. (12) with the alpha term and without the gamma one
+    sg = surface_gains(int(dict(box.BOX_VARIANTS[3].params)["controller.law"]), 1.0, 1.0, 1.0, 13, 11, 11, 9)
+    assert sg.alpha == 1.0 and sg.gamma == 0.0 and sg.k_q3 == 0.0
+    assert box.variants_tag() != box.variants_tag(box.BOX_VARIANTS[:4])  # a work folder of other laws is not reused
+
+
+def test_planned_runs_of_the_default_study():
+    from studies import robustness_report as rr
+
+    n = rr.planned_runs(rr.Sizes())
+    popsize, maxiter = de_plan(2000, 5)
+    assert n["box"] == 6 * (32 + 100) == 792
+    assert n["search"] == 32 + popsize * 5 * (maxiter + 1) == 2057
+    assert n["single"] == 6 * 3 * (2 + 6) + 6 * 3 + 3 == 165
+    assert rr.planned_runs(rr.Sizes(evaluations=0))["search"] == 0
+
+
+def _six_laws(point, peaks, **x):
+    """One box point's rows for the six variants, ``peaks``: label -> peak error (None: the run failed)."""
+    out = []
+    for v in box.BOX_VARIANTS:
+        r = dict(_row(v.label, "interior-1", point, peaks.get(v.label, 1.0), **x), sample=str(point))
+        if peaks.get(v.label, 1.0) is None:
+            r.update(status="failed", peak_err_unc_deg="", error="plant: theta 90")
+        out.append(r)
+    return out
+
+
+def test_law_section_places_fntsm_between_the_other_two():
+    from studies import robustness_report as rr
+
+    rows = _six_laws(0, {"IFNTSM": 1.0, "FNTSM": 2.0, "NTSM": 4.0, "IFNTSM-ESO": 0.1, "FNTSM-ESO": 0.3})
+    rows += _six_laws(1, {"IFNTSM": 3.0, "FNTSM": 2.0, "NTSM": None, "IFNTSM-ESO": 0.2, "FNTSM-ESO": 0.1}, k_I=1)
+    _, worst = rr.box_section(rows)
+    delay = "delay margin (plant.delay_act)"
+    ms = [margins.Margin(v, delay, d, d + 0.01, "s") for v, d in (("IFNTSM", 0.14), ("FNTSM", 0.12), ("NTSM", 0.08))]
+    nominal = [{"law": law, "settling_theta": t} for law, t in (("NTSM", 3.0), ("FNTSM", 2.1), ("IFNTSM", 1.9))]
+    text = "\n".join(rr.law_section(rows, worst, ms, nominal))
+    assert "## How FNTSM compares" in text
+    # without the observer: worst peaks 3 / 2 / 4 deg (FNTSM best), one NTSM run lost, delay margins in order
+    peak_row = "| worst peak error after the uncertainty [deg], without the observer | 3 | 2 | 4 |"
+    assert f"{peak_row} FNTSM, IFNTSM, NTSM |" in text
+    assert "| runs that did not complete, without the observer | 0 | 0 | 1 | IFNTSM = FNTSM, NTSM |" in text
+    assert "| delay margin [s], without the observer | 0.14 | 0.12 | 0.08 | IFNTSM, FNTSM, NTSM |" in text
+    assert "| delay margin [s], with the observer | n/a | n/a | n/a | n/a |" in text
+    assert "| settling, 2 % band, theta, nominal plant [s] | 1.9 | 2.1 | 3 | IFNTSM, FNTSM, NTSM |" in text
+    # rows with every law known: the two peaks (without: FNTSM best; with: 0.2 < 0.3 < 1), the two failure counts
+    # (ties), the delay margin and theta's settling
+    assert "of the 6 rows where every law has a value, FNTSM lies between IFNTSM and NTSM (ties included) in 5," in text
+    assert "does better than both in 1 (worst peak error after the uncertainty [deg], without the observer) " in text
+    assert "and worse than both in 0." in text
+    # point by point: without, only point 0 has all three (2 lies in [1, 4]); with, both points (0.3 lies in
+    # [0.1, 1], 0.1 not in [0.2, 1]); medians of 0.3/0.1 and 0.1/0.2, of 1/0.3 and 1/0.1
+    assert "(without the observer, 1 point where all three completed): FNTSM's peak error" in text
+    assert "lies between IFNTSM's and NTSM's at 1; median ratio FNTSM / IFNTSM 2x, NTSM / FNTSM 2x." in text
+    assert "(with the observer, 2 points where all three completed)" in text
+    assert "at 1; median ratio FNTSM / IFNTSM 1.75x, NTSM / FNTSM 6.67x." in text
+
+
+def test_the_report_renders_every_law_and_states_its_sizes(tmp_path, monkeypatch):
+    """``run_report`` end to end on made-up campaign tables (no FMI): FNTSM in every table, the run counts and
+    CPU time in the header."""
+    import csv
+
+    from studies import robustness_report as rr
+
+    def fake_box(ssp, out, spec, jobs, progress=None):
+        out.mkdir(parents=True)
+        rows = _six_laws(0, {"FNTSM": 2.0, "NTSM": None}, k_I=1) if out.name.startswith("corners") else []
+        rows += [] if out.name.startswith("corners") else _six_laws(1, {"FNTSM": 0.5}, k_I=0.5)
+        names = ["run_id", "sample", "variant", "status", "error", "peak_err_unc_deg", "thm1_ratio", *box.HALF_RANGES]
+        with open(out / "runs.csv", "w", newline="") as f:
+            w = csv.DictWriter(f, names, extrasaction="ignore")
+            w.writeheader()
+            w.writerows({"thm1_ratio": "0.5", "error": "", **r} for r in rows)
+        (out / "timings.csv").write_text("run_id,status,wall_time,cpu_time,worker\n" + "0,ok,2.0,1.5,w\n" * len(rows))
+
+    ms = [margins.Margin(v.label, "delay margin (plant.delay_act)", 0.1, 0.11, "s") for v in box.BOX_VARIANTS]
+    nominal = [{"law": name, "key": key, "settling_theta": 2.0} for name, _, key in rr.LAWS_T4]
+    monkeypatch.setattr(rr.box, "run_box", fake_box)
+    monkeypatch.setattr(rr, "single_runs", lambda ssp, work, sizes: (ms, [], nominal, {"runs": 3, "cpu_time": 3.0}))
+    monkeypatch.setattr(rr, "inputs_digest", lambda ssp: "0" * 64)
+    out = rr.run_report("models.ssp", tmp_path / "work", tmp_path / "docs", rr.Sizes(samples=1, evaluations=0))
+    text = out.read_text()
+    assert "Runs: 12 in the box (6 variants x (32 corners + 1 interior samples)), 0 of the worst-case search, " in text
+    assert "3 single runs (margins, noise, settling); they took 21 s of CPU in all, 1.40 s of CPU per run" in text
+    assert "| FNTSM-ESO | 1 | k_I +1.00" in text and "| FNTSM | 2 | k_I +1.00" in text  # worst-case tables
+    assert "| FNTSM-ESO | 2 | 2 / 2 |" in text and "(FNTSM / FNTSM-ESO, same box point)" in text
+    peak_row = "| worst peak error after the uncertainty [deg], without the observer | 1 | 2 | 1 |"
+    assert f"{peak_row} IFNTSM = NTSM, FNTSM |" in text
+    assert (tmp_path / "docs" / "figures" / "robustness" / "box_peak_error.png").stat().st_size > 0
