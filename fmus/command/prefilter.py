@@ -10,6 +10,7 @@ state derivative (exact).
 from __future__ import annotations
 
 import math
+from math import hypot  # Python's own (correctly rounded), not libc's, also when compiled
 
 from .params import ChannelParams
 from .signals import T_EPS, Piece, piece_at, piece_value, switch_times
@@ -47,13 +48,13 @@ def transition_matrix(wn: float, zeta: float, tau: float) -> tuple[float, float,
 
 def forced_state(piece: Piece, wn: float, zeta: float, t: float) -> State:
     """Forced response (r_p, r_p') of the filter to a piece at t: the constant, and the sine through G(jw)."""
-    if piece.amp == 0.0:
-        return piece.const, 0.0
-    w = piece.omega
+    level, amp, w, t_ref = piece
+    if amp == 0.0:
+        return level, 0.0
     re, im = wn * wn - w * w, 2.0 * zeta * wn * w
-    gain = wn * wn / math.hypot(re, im)
-    phase = w * (t - piece.t_ref) - math.atan2(im, re)
-    return piece.const + piece.amp * gain * math.sin(phase), piece.amp * gain * w * math.cos(phase)
+    gain = wn * wn / hypot(re, im)
+    phase = w * (t - t_ref) - math.atan2(im, re)
+    return level + amp * gain * math.sin(phase), amp * gain * w * math.cos(phase)
 
 
 def propagate(x: State, piece: Piece, wn: float, zeta: float, t: float, tau: float) -> State:

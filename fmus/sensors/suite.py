@@ -55,7 +55,7 @@ class SensorState(NamedTuple):
 
 def _split_delay(delay: float, h: float) -> tuple[int, float]:
     m = delay / h
-    n = math.floor(m + _EPS * max(1.0, m))
+    n = int(math.floor(m + _EPS * max(1.0, m)))  # int: libc's floor (compiled, suite.pxd) gives a double
     f = m - n
     if f < _EPS * max(1.0, m):
         f = 0.0
@@ -145,15 +145,20 @@ def measure(state: SensorState, c: SensorConstants, noise: NoiseSource) -> tuple
     return tuple(out)
 
 
+def _state(j, lag, line) -> SensorState:
+    # SensorState(j, lag, line) without its constructor, a Python function (a frame per sample): tuple.__new__ is C
+    return tuple.__new__(SensorState, (j, lag, line))
+
+
 def sample(state: SensorState, u, c: SensorConstants) -> SensorState:
     """Take sample j + 1 of the inputs ``u`` (9 floats) one step ``c.h`` after the last one."""
-    u = tuple(float(v) for v in u)
+    u = tuple([float(v) for v in u])
     if c.identity:
-        return SensorState(state.j + 1, u, (u,))
-    x = tuple(xi + (ui - xi) * g if g != 1.0 else ui for xi, ui, g in zip(state.lag, u, c.lag, strict=True))
+        return _state(state.j + 1, u, (u,))
+    x = tuple([xi + (ui - xi) * g if g != 1.0 else ui for xi, ui, g in zip(state.lag, u, c.lag, strict=True)])
     line = state.line
     if len(line) >= c.history:
         line = line[len(line) - c.history + 1 :] + (x,)
     else:  # the step size grew the line: pad with its oldest sample
         line = (line[0],) * (c.history - len(line) - 1) + line + (x,)
-    return SensorState(state.j + 1, x, line)
+    return _state(state.j + 1, x, line)

@@ -145,6 +145,35 @@ COMPARE = textwrap.dedent(
         z = [tuple(u(-1, 1, 3)) for _ in range(3)]
         check("step_observer", po.step_observer, co.step_observer, z, tuple(u(-1, 1, 3)), tuple(u(-50, 50, 3)),
               1e-3, gains)
+    pg, cg = both("fmus.command.generator", "ifntsm_command.generator")
+    both("fmus.command.signals", "ifntsm_command.signals"); both("fmus.command.prefilter", "ifntsm_command.prefilter")
+    cmd_params = importlib.import_module("ifntsm_command.params")
+    for _ in range(100):  # every shape, raw and prefiltered (under-, critically and overdamped)
+        p = cmd_params.CommandParams(**{f"{ch}_{k}": v for ch in ("phi", "theta", "psi") for k, v in (
+            ("shape", int(rng.integers(0, 4))), ("base", u(-0.2, 0.2)), ("amplitude", u(-0.2, 0.2)),
+            ("t_on", u(0, 0.05)), ("t_off", u(0.05, 0.1)), ("frequency", u(1, 20)),
+            ("wn", float(rng.choice([0.0, u(1, 30)]))), ("zeta", float(rng.choice([1.0, u(0.2, 3)]))))})
+        chans = cg.command_channels(p)
+        xs = cg.initial_states(chans, 0.0)
+        for k in range(30):
+            t = 0.004 * k
+            check("references", pg.references, cg.references, xs, chans, t)
+            check("advance_states", pg.advance_states, cg.advance_states, xs, chans, t, 0.004)
+            xs = cg.advance_states(xs, chans, t, 0.004)
+    ps, cs = both("fmus.sensors.suite", "ifntsm_sensors.suite")
+    sens_params = importlib.import_module("ifntsm_sensors.params")
+    groups = ("angle", "angle_rate", "body_rate")
+    for _ in range(30):
+        kw = {f"{g}_{k}": v for g in groups for k, v in (("tau", u(0, 0.02)), ("delay", u(0, 0.01)),
+              ("noise_std", u(0, 0.01)), ("quantum", float(rng.choice([0.0, u(1e-4, 1e-2)]))))}
+        sp = sens_params.SensorParams(seed=int(rng.integers(0, 1000)), phi_bias=u(-0.01, 0.01), **kw)
+        c = cs.make_constants(sp, 1e-3)
+        state, noise = cs.initial_state(u(-1, 1, 9), c), cs.NoiseSource(sp.seed)
+        for _ in range(20):
+            v = u(-1, 1, 9)
+            check("sample", ps.sample, cs.sample, state, v, c)
+            state = cs.sample(state, v, c)
+            check("measure", ps.measure, cs.measure, state, c, noise)
     print(json.dumps(counts))
     """
 )
@@ -155,7 +184,8 @@ def test_compiled_functions_equal_the_python_ones_on_random_inputs():
     done = subprocess.run([sys.executable, "-c", COMPARE], capture_output=True, text=True, cwd=REPO)
     assert done.returncode == 0, done.stderr[-2000:]
     counts = json.loads(done.stdout.strip().splitlines()[-1])
-    assert set(counts) == {"outputs", "advance", "allocate_moments", "compute_control", "step_observer"}
+    assert set(counts) == {"outputs", "advance", "allocate_moments", "compute_control", "step_observer",
+                           "references", "advance_states", "sample", "measure"}  # fmt: skip
     assert all(n >= 300 and bad == 0 for n, bad in counts.values()), counts
 
 
