@@ -151,6 +151,7 @@ class LocalExecutor:
         self.jobs = max(1, jobs or default_jobs())
         self.label = f"{self.jobs} local worker{'s' if self.jobs > 1 else ''}"
         self._session = False
+        self._mapping = False  # a map of the session is running
         self._pool: _Pool | None = None
 
     def open(self) -> LocalExecutor:
@@ -174,10 +175,8 @@ class LocalExecutor:
             pool, self._pool = self._pool, None
             pool.close()
 
-    def _pool_for(self, config: WorkerConfig) -> _Pool:
-        """The session's pool when it serves ``config``; a new one otherwise."""
-        if not self._session:
-            return _Pool(config)
+    def _session_pool(self, config: WorkerConfig) -> _Pool:
+        """The session's pool, made anew for another ``config``."""
         if self._pool is not None and self._pool.config != config:
             self._discard()  # another configuration needs other Runners
         if self._pool is None:
@@ -189,17 +188,21 @@ class LocalExecutor:
         pending = deque(tasks)
         if not pending:
             return
-        pool = self._pool_for(config)
+        shared = self._session and not self._mapping  # a map inside another one's loop gets workers of its own
+        pool = self._session_pool(config) if shared else _Pool(config)
+        self._mapping |= shared
         answered = False
         try:
             pool.grow(min(self.jobs, len(pending)))
             yield from self._loop(pool, pending)
             answered = True
         finally:
-            if not self._session:
+            if not shared:
                 pool.close()
-            elif not answered:  # busy workers would answer runs nobody waits for: start afresh next time
-                self._discard()
+            else:
+                self._mapping = False
+                if not answered:  # busy workers would answer runs nobody waits for: start afresh next time
+                    self._discard()
 
     def _loop(self, pool: _Pool, pending: deque) -> Iterator[dict]:
         """Hand out tasks, collect results, replace dead or silent workers, until every task is answered."""

@@ -63,25 +63,33 @@ def local(ssp, tmp_path_factory):
 
 
 def dask_search(ssp, out, resume: bool = False):
-    """``run_worstcase`` on a 2-worker LocalCluster; also the batch sizes the Dask executor was given and the
-    number of times it connected (started a LocalCluster)."""
+    """``run_worstcase`` on a 2-worker LocalCluster; also the batch sizes the Dask executor was given and, in order,
+    each time it connected (started a LocalCluster) and scattered the SSP."""
+    from distributed import Client
+
     from campaigns.cluster import DaskExecutor
 
-    batches, connects, real_map, real_connect = [], [], DaskExecutor.map, DaskExecutor._connect
+    batches, events = [], []
+    real_map, real_connect, real_scatter = DaskExecutor.map, DaskExecutor._connect, Client.scatter
 
     def spy(self, config, tasks):
         batches.append(len(tasks))
         yield from real_map(self, config, tasks)
 
     def connect(self, scratch):
-        connects.append(scratch)
+        events.append("connect")
         return real_connect(self, scratch)
+
+    def scatter(self, *args, **kwargs):
+        events.append("scatter")
+        return real_scatter(self, *args, **kwargs)
 
     with pytest.MonkeyPatch.context() as mp:
         mp.setattr(DaskExecutor, "map", spy)
         mp.setattr(DaskExecutor, "_connect", connect)
+        mp.setattr(Client, "scatter", scatter)
         res = run_worstcase(ssp, spec(), out, SearchOptions(jobs=2, scheduler="local", resume=resume))
-    return res, batches, len(connects)
+    return res, batches, events
 
 
 @pytest.fixture(scope="module")
@@ -91,10 +99,10 @@ def on_dask(ssp, tmp_path_factory):
 
 
 def test_a_dask_search_journals_the_same_values_as_the_local_one(local, on_dask):
-    (ref_dir, ref), (out, res, batches, connects) = local, on_dask
+    (ref_dir, ref), (out, res, batches, events) = local, on_dask
     popsize, maxiter = de_plan(EVALUATIONS, len(BOUNDS))
     assert batches == [popsize * len(BOUNDS)] * (maxiter + 1) == [6, 6]  # each generation mapped on Dask
-    assert connects == 1  # one session: the LocalCluster and the scattered SSP serve both generations
+    assert events == ["connect", "scatter"]  # one session: one LocalCluster and SSP serve both generations
     assert res.evaluations == popsize * len(BOUNDS) * (maxiter + 1) == ref.evaluations
     assert res.failed == 0 and res.ran == res.evaluations
     assert exact_bits(journal(out)) == exact_bits(journal(ref_dir))
@@ -112,10 +120,11 @@ def test_an_interrupted_dask_search_resumes_on_dask_to_the_same_result(ssp, loca
     keep = 8  # the first generation (6) and two of the second: one generation left to map, on one LocalCluster
     (tmp_path / "search.json").write_bytes((out / "search.json").read_bytes())
     (tmp_path / "journal.jsonl").write_bytes(b"".join(lines[:keep]) + lines[keep][:15])  # cut mid-line
-    res, batches, connects = dask_search(ssp, tmp_path, resume=True)
+    res, batches, events = dask_search(ssp, tmp_path, resume=True)
     # the journaled evaluations are not run again: the first generation maps nothing (no cluster started yet), the
     # second only what is missing
-    assert batches == [0, ref.evaluations - keep] and res.ran == ref.evaluations - keep and connects == 1
+    assert batches == [0, ref.evaluations - keep] and res.ran == ref.evaluations - keep
+    assert events == ["connect", "scatter"]
     assert exact_bits(journal(tmp_path)) == exact_bits(journal(ref_dir))
     assert (res.worst_index, res.worst_x) == (ref.worst_index, ref.worst_x)
     assert res.worst_value.hex() == ref.worst_value.hex()

@@ -3,14 +3,14 @@
 The worst-case search runs in one session: its journal holds, bit for bit, the values the same search gives with
 a fresh pair of workers per generation, while two worker processes serve every generation. On the tiny
 signal -> gain SSP: a worker killed while idle between two batches is replaced without losing a run, a ``map``
-stopped early or another configuration starts fresh workers, a plain ``map`` still stops its own, a Dask session
-starts one LocalCluster and scatters the SSP once per configuration, and closing a session leaves nothing in the
-temporary folder.
+stopped early or another configuration starts fresh workers, a ``map`` inside another one gets workers of its own,
+a worker that cannot load stops only that ``map``, a plain ``map`` still stops its own, a Ctrl-C stops the search
+cleanly and it resumes, and closing a session leaves nothing in the temporary folder. (The Dask session:
+``test_worstcase_dask.py``.)
 """
 
 from __future__ import annotations
 
-import importlib.util
 import json
 import os
 import signal
@@ -154,6 +154,19 @@ def test_a_map_stopped_early_or_another_configuration_starts_fresh_workers(tiny,
     assert abs(other[12]["metrics"]["signal_y_final"] - 0.5) <= 1e-12  # y = t, stopped at 0.5 s
 
 
+def test_a_map_inside_another_gets_workers_of_its_own(tiny, private_tmp):
+    with LocalExecutor(1) as ex:
+        outer, inner = {}, {}
+        for r in ex.map(tiny, batch(0, 2)):
+            outer[r["run_id"]] = r
+            if not inner:
+                inner = by_id(ex.map(tiny, batch(2, 2)))
+        after = by_id(ex.map(tiny, batch(4, 1)))
+    assert sorted(outer) == [0, 1] and sorted(inner) == [2, 3]
+    assert all(r["status"] == "ok" for res in (outer, inner, after) for r in res.values())
+    assert workers(outer) == workers(after) and not workers(inner) & workers(outer)
+
+
 def test_a_worker_that_cannot_load_stops_the_map_and_the_session_goes_on(tiny, private_tmp):
     with LocalExecutor(2) as ex:
         with pytest.raises(CampaignError, match=r"^a worker could not load the SSP: .*nosuch"):
@@ -163,45 +176,11 @@ def test_a_worker_that_cannot_load_stops_the_map_and_the_session_goes_on(tiny, p
 
 
 def test_a_plain_map_stops_its_workers(tiny, private_tmp):
-    ex = LocalExecutor(2)
-    used = workers(by_id(ex.map(tiny, batch(0, 2))))
-    assert used and not workers(by_id(ex.map(tiny, batch(2, 2)))) & used
+    used = workers(by_id(LocalExecutor(1).map(tiny, batch(0, 2))))
+    assert len(used) == 1
     for w in used:
         with pytest.raises(ProcessLookupError):
             os.kill(pid(w), 0)  # gone, not waiting for a session that never opened
-
-
-@pytest.mark.skipif(
-    importlib.util.find_spec("distributed") is None, reason="Dask distributed not installed (pip install '.[cluster]')"
-)
-def test_a_dask_session_keeps_its_cluster_and_scatters_again_only_for_another_configuration(
-    tiny, private_tmp, monkeypatch
-):
-    from distributed import Client
-
-    from campaigns.cluster import DaskExecutor
-
-    calls = {"connect": 0, "scatter": 0}
-    real_connect, real_scatter = DaskExecutor._connect, Client.scatter
-
-    def connect(self, scratch):
-        calls["connect"] += 1
-        return real_connect(self, scratch)
-
-    def scatter(self, *args, **kwargs):
-        calls["scatter"] += 1
-        return real_scatter(self, *args, **kwargs)
-
-    monkeypatch.setattr(DaskExecutor, "_connect", connect)
-    monkeypatch.setattr(Client, "scatter", scatter)
-    with DaskExecutor("local", 2) as ex:
-        same = [by_id(ex.map(tiny, batch(start, 3))) for start in (0, 3)]
-        other = by_id(ex.map(replace(tiny, stop_time=0.5), batch(6, 2)))
-    assert calls == {"connect": 1, "scatter": 2}
-    for res in same:
-        assert all(r["status"] == "ok" and abs(r["metrics"]["gain_y_final"] - gain(i)) <= 1e-12 for i, r in res.items())
-    assert len(set().union(*map(workers, same))) <= 2  # the cluster's two worker processes, both maps
-    assert [abs(r["metrics"]["signal_y_final"] - 0.5) <= 1e-12 for r in other.values()] == [True, True]
 
 
 def test_ctrl_c_during_a_search_in_a_session_stops_it_cleanly_and_it_resumes(tiny, tmp_path, private_tmp):
