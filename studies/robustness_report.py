@@ -457,10 +457,12 @@ def single_runs(ssp: str | Path, work: Path, sizes: Sizes):
         return [margins.Margin(**m) for m in d["margins"]], d["noise"], d["nominal"], d.get("cost", {})
     runs = margins.Runs(ssp, sizes.stop_time, sizes.jobs, margins.CORNER)
     variants = [Variant(v.label, v.params) for v in box.BOX_VARIANTS]
-    ms = margins.margins(runs, variants, sizes.iterations)
-    noise = margins.noise_runs(runs, variants)
+    with runs.executor:  # one set of workers for every bisection batch (not one per batch)
+        ms = margins.margins(runs, variants, sizes.iterations)
+        noise = margins.noise_runs(runs, variants)
     nominal_runs = margins.Runs(ssp, sizes.stop_time, sizes.jobs)
-    nominal = nominal_settling(nominal_runs)
+    with nominal_runs.executor:
+        nominal = nominal_settling(nominal_runs)
     cost = {"runs": runs.count + nominal_runs.count, "cpu_time": runs.cpu_time + nominal_runs.cpu_time}
     work.mkdir(parents=True, exist_ok=True)
     d = {"margins": [asdict(m) for m in ms], "noise": noise, "nominal": nominal, "cost": cost}
