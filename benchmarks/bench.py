@@ -6,7 +6,7 @@ machine in one run, every configuration in a fresh process (its own peak RSS), m
 1. ``cosim run models.ssp`` (Gauss-Seidel and Jacobi): the orchestrator with the CLI's options (CSV of every
    output, no in-memory array), timed as the CLI reports it (instantiation, initialization and loop), plus the
    whole ``cosim run`` process once (interpreter start, imports, unpacking);
-2. the four cores called directly in one Python loop, no FMI (``cores_loop.py``);
+2. the five cores called directly in one Python loop, no FMI (``cores_loop.py``);
 3. a minimal hand-written fmpy loop over the same FMUs (``fmpy_loop.py``, batched get/set, nothing recorded);
 4. libcosim running models.ssp (``libcosim_run.py``, C++ master, Jacobi);
 5. where the time goes: each core alone, each FMU's ``fmi2DoStep`` and ``fmi2SetReal``/``fmi2GetReal`` through
@@ -18,7 +18,8 @@ memory stays flat in the run length (15 s vs 60 s, CSV only). Run: ``make bench`
 ``.venv/bin/python -m benchmarks.bench [--runs 5] [--ssp models.ssp] [--quick] [--markdown docs/performance.md]``;
 ``--markdown PAGE`` also rewrites the ``bench`` block of PAGE with what was printed (``benchmarks.docblock``).
 The performance criteria printed beside the ratios (``target``) are those of the speed work: ``cosim run`` at most
-1.3x the minimal fmpy loop and 0.5x libcosim, the FMI layer at most 15 % of the wall, 1.5 s for the 15 s run.
+1.3x the minimal fmpy loop and 0.5x libcosim, the FMI layer at most 15 % of the wall, and (second round) 0.75 s
+for the 15 s run (20x real time; stretch 0.5 s).
 """
 
 from __future__ import annotations
@@ -43,7 +44,7 @@ CONFIGURATIONS = {
     "gs": "1  cosim run, Gauss-Seidel (CSV, every output)",
     "jacobi": "1j cosim run, Jacobi (CSV, every output)",
     "cli": "   cosim run, whole CLI process (GS)",
-    "cores": "2  four cores in one Python loop, no FMI",
+    "cores": "2  five cores in one Python loop, no FMI",
     "fmpy": "3  fmpy loop, preallocated ctypes, no recording",
     "fmpy_api": "3b fmpy loop, FMU2Slave get/set API",
     "libcosim": "4  libcosim 0.0.6 (Jacobi, C++ master)",
@@ -354,7 +355,7 @@ def main_table(rep: Report, ssp: Path, runs: int, stop: float, step: float, lib_
     rep.out(f"ratios: 1/2 = {w['gs'] / w['cores']:.2f}   1/3 = {w['gs'] / w['fmpy']:.2f} (target <= 1.3)   "
             f"1/4 = {w['gs'] / w['libcosim']:.2f} (target <= 0.5)   1j/4 = {w['jacobi'] / w['libcosim']:.2f}   "
             f"FMI layer (1-2)/1 = {(w['gs'] - w['cores']) / w['gs']:.0%} (target <= 15%)")  # fmt: skip
-    rep.out(f"wall target: 1 = {w['gs']:.2f} s (target < 1.5 s, 10x real time; stretch 0.5 s, 30x)")
+    rep.out(f"wall target: 1 = {w['gs']:.2f} s (target <= 0.75 s, 20x real time; stretch 0.5 s, 30x)")
     return {"w": w, "n": n}
 
 
@@ -368,7 +369,7 @@ def split_table(rep: Report, ssp: Path, stop: float, step: float, main: dict) ->
             f"{overhead / n * 1e6:.1f} us/step are the timing wrappers)")  # fmt: skip
     rep.out()
     rows, fmi_total = [], 0.0
-    for comp in ("command", "eso", "plant", "controller"):
+    for comp in [c for c in ("command", "eso", "plant", "sensors", "controller") if c in r["cores"]]:
         core = r["cores"][comp]
         ds, gs = spent.get(f"{comp}.doStep", 0.0), spent.get(f"{comp}.set/get", 0.0)
         fmi_total += ds + gs

@@ -7,7 +7,7 @@ totals divided by the difference of the step counts is the cost of one step, fre
 imports, unpacking, initialization). Configurations, as in ``benchmarks/bench.py``:
 
 * ``cosim``: the orchestrator, Gauss-Seidel, CSV of every output (what ``cosim run`` does);
-* ``cores``: the four cores in one Python loop, no FMI (``cores_loop.py``);
+* ``cores``: the five cores in one Python loop, no FMI (``cores_loop.py``);
 * ``fmpy``: the minimal hand-written fmpy loop (``fmpy_loop.py``, preallocated ctypes, nothing recorded).
 
 Run: ``.venv/bin/python -m benchmarks.instructions [--configs cosim,cores,fmpy] [--short 0.1] [--long 1.3]
