@@ -209,6 +209,14 @@ class _Loop:
         self.ctrl = _control(api.controller_law.compute_control, self.refs, self.meas, ((0.0, 0.0, 0.0),) * 3,
                              cores.law)  # fmt: skip
 
+    def functions(self) -> tuple:
+        """The per-step core functions, bound once: plant advance, rates_at, outputs; command advance_states,
+        references; the observer's step; the controller's law."""
+        api = self.api
+        return (api.plant_model.advance, api.plant_model.rates_at, api.plant_model.outputs,
+                api.command_generator.advance_states, api.command_generator.references,
+                api.eso_observer.step_observer, api.controller_law.compute_control)  # fmt: skip
+
 
 def run_loop(
     cores: Cores,
@@ -226,10 +234,7 @@ def run_loop(
     n = round((stop_time - t0) / step)
     model, law, gains, channels = cores.plant, cores.law, cores.eso, cores.channels
     loop = _Loop(cores, t0, step)
-    api = loop.api
-    advance, rates_at, outputs = api.plant_model.advance, api.plant_model.rates_at, api.plant_model.outputs
-    advance_states, references = api.command_generator.advance_states, api.command_generator.references
-    step_observer, compute_control = api.eso_observer.step_observer, api.controller_law.compute_control
+    advance, rates_at, outputs, advance_states, references, step_observer, compute_control = loop.functions()
     state, rates, out, cmd_states, refs = loop.state, loop.rates, loop.out, loop.cmd_states, loop.refs
     sensors, meas, z, ctrl = loop.sensors, loop.meas, loop.z, loop.ctrl
     if record is not None:
@@ -258,10 +263,7 @@ def run_loop_timed(cores: Cores, stop_time: float = STOP_TIME, step: float = STE
     n = round(stop_time / step)
     model, law, gains, channels = cores.plant, cores.law, cores.eso, cores.channels
     loop = _Loop(cores, 0.0, step)
-    api = loop.api
-    advance, rates_at, outputs = api.plant_model.advance, api.plant_model.rates_at, api.plant_model.outputs
-    advance_states, references = api.command_generator.advance_states, api.command_generator.references
-    step_observer, compute_control = api.eso_observer.step_observer, api.controller_law.compute_control
+    advance, rates_at, outputs, advance_states, references, step_observer, compute_control = loop.functions()
     state, rates, out, cmd_states, refs = loop.state, loop.rates, loop.out, loop.cmd_states, loop.refs
     sensors, meas, z, ctrl = loop.sensors, loop.meas, loop.z, loop.ctrl
     spent = dict.fromkeys(GS_ORDER, 0.0)
