@@ -23,7 +23,9 @@ REPO = Path(__file__).resolve().parents[2]
 def test_ctrl_c_during_a_dask_campaign_stops_it_without_tracebacks(build_fmu, tmp_path, private_tmp):
     ssp = pack_ssp({n: build_fmu(n) for n in FMUS}, tmp_path / "models.ssp")
     out = tmp_path / "mc"
-    args = ["montecarlo", ssp, "--samples", "40", "--seed", "7", "-o", out, "-q", "--no-plots",
+    # 400 runs: far more than the two that finish before the Ctrl-C, however fast the runs (a checkpointed 2 s run
+    # of compiled FMUs takes well under 0.1 s, so 40 could all finish first)
+    args = ["montecarlo", ssp, "--samples", "400", "--seed", "7", "-o", out, "-q", "--no-plots",
             "--uniform", "plant.k_I=-0.3,0.3", "--stop-time", "2", "--scheduler", "local", "--jobs", "2"]  # fmt: skip
     proc = subprocess.Popen(
         [sys.executable, "-m", "orchestrator", *map(str, args)],

@@ -186,9 +186,10 @@ def test_a_plain_map_stops_its_workers(tiny, private_tmp):
 def test_ctrl_c_during_a_search_in_a_session_stops_it_cleanly_and_it_resumes(tiny, tmp_path, private_tmp):
     out = tmp_path / "w"
     argv = ["worstcase", tiny.ssp, "--maximize", "bowl", "--metrics", "testkit.worstkit:BOWL", "--over",
-            "signal.a=-1,1", "--over", "gain.k=-2,2", "--evaluations", "30", "--seed", "2", "--jobs", "2",
-            "--step", "0.0002", "-o", str(out), "-q"]  # fmt: skip
-    # 30 evaluations: 5 generations of 6 runs of about 0.1 s (5000 steps), so the Ctrl-C lands in the search
+            "signal.a=-1,1", "--over", "gain.k=-2,2", "--evaluations", "90", "--seed", "2", "--jobs", "2",
+            "--step", "0.0001", "-o", str(out), "-q"]  # fmt: skip
+    # 90 evaluations: 15 generations of 6 runs of 10000 steps; the Ctrl-C follows the first journaled ones, so it
+    # lands in the search however fast the machine is (with 30 shorter runs a fast machine finished first)
     proc = subprocess.Popen(
         [sys.executable, "-m", "orchestrator", *argv],
         env=dict(os.environ, PYTHONPATH=os.pathsep.join((str(REPO), str(REPO / "tests"))), TMPDIR=str(private_tmp)),
@@ -196,16 +197,17 @@ def test_ctrl_c_during_a_search_in_a_session_stops_it_cleanly_and_it_resumes(tin
     )  # fmt: skip
     journal = out / "journal.jsonl"
     deadline = time.monotonic() + 120
-    while time.monotonic() < deadline and not (journal.is_file() and journal.read_text().count("\n") >= 8):
-        time.sleep(0.05)
-    os.killpg(proc.pid, signal.SIGINT)  # a Ctrl-C at the terminal: every process of the group, in generation 2
+    while time.monotonic() < deadline and not (journal.is_file() and journal.read_text().count("\n") >= 2):
+        time.sleep(0.02)
+    os.killpg(proc.pid, signal.SIGINT)  # a Ctrl-C at the terminal: every process of the group, early in the search
     _, err = proc.communicate(timeout=120)
     assert proc.returncode == 130, err
     assert "Traceback" not in err and "KeyboardInterrupt" not in err, err
     done = journal.read_text().count("\n")
-    assert 8 <= done < 30
+    assert 2 <= done < 90
     time.sleep(0.5)  # the workers end after the parent
     assert list(private_tmp.iterdir()) == []
     assert main([*argv, "--resume"]) == 0
     records = [json.loads(line) for line in journal.read_text().splitlines()]
-    assert sorted(r["run_id"] for r in records) == list(range(30))  # the journaled ones were not run again
+    ids = sorted(r["run_id"] for r in records)
+    assert len(ids) >= 90 and ids == list(range(len(ids)))  # the budget in whole generations; none run twice
