@@ -21,6 +21,16 @@ REPO = Path(__file__).resolve().parents[2]
 
 
 
+
+def as_from_a_shell() -> None:
+    """In the child before exec: SIGINT as a terminal's shell gives it (default, not blocked).
+
+    A child inherits an ignored or blocked SIGINT from the test process (whatever an earlier in-process test left),
+    and Python then never raises KeyboardInterrupt; in the full suite that made the run finish with exit 0.
+    """
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+    signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})
+
 def interrupted(proc) -> str:
     """stderr of ``proc`` after the Ctrl-C just sent to its group; a second Ctrl-C after 2 s if it is still running.
 
@@ -44,6 +54,7 @@ def test_ctrl_c_during_a_dask_campaign_stops_it_without_tracebacks(build_fmu, tm
         [sys.executable, "-m", "orchestrator", *map(str, args)],
         env=dict(os.environ, PYTHONPATH=str(REPO), TMPDIR=str(private_tmp)),
         cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True,
+        preexec_fn=as_from_a_shell,
     )  # fmt: skip
     journal = out / "journal.jsonl"
     deadline = time.monotonic() + 120

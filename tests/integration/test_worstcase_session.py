@@ -70,6 +70,16 @@ def loop_ssp(build_fmu, tmp_path_factory):
 
 
 
+
+def as_from_a_shell() -> None:
+    """In the child before exec: SIGINT as a terminal's shell gives it (default, not blocked).
+
+    A child inherits an ignored or blocked SIGINT from the test process (whatever an earlier in-process test left),
+    and Python then never raises KeyboardInterrupt; in the full suite that made the run finish with exit 0.
+    """
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+    signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})
+
 def interrupted(proc) -> str:
     """stderr of ``proc`` after the Ctrl-C just sent to its group; a second Ctrl-C after 2 s if it is still running.
 
@@ -207,6 +217,7 @@ def test_ctrl_c_during_a_search_in_a_session_stops_it_cleanly_and_it_resumes(tin
         [sys.executable, "-m", "orchestrator", *argv],
         env=dict(os.environ, PYTHONPATH=os.pathsep.join((str(REPO), str(REPO / "tests"))), TMPDIR=str(private_tmp)),
         cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True,
+        preexec_fn=as_from_a_shell,
     )  # fmt: skip
     journal = out / "journal.jsonl"
     deadline = time.monotonic() + 120
