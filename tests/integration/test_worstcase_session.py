@@ -14,13 +14,12 @@ from __future__ import annotations
 import json
 import os
 import signal
-import subprocess
-import sys
 import time
 from dataclasses import replace
 from pathlib import Path
 
 import pytest
+from testkit.ctrlc import interrupt, start_cosim
 from testkit.fixtures import signal_gain_ssd, write
 
 from campaigns.errors import CampaignError
@@ -68,29 +67,6 @@ def exact(records: list[dict]) -> dict[int, tuple]:
 def loop_ssp(build_fmu, tmp_path_factory):
     return pack_ssp({n: build_fmu(n) for n in FMUS}, tmp_path_factory.mktemp("session") / "models.ssp")
 
-
-
-
-def as_from_a_shell() -> None:
-    """In the child before exec: SIGINT as a terminal's shell gives it (default, not blocked).
-
-    A child inherits an ignored or blocked SIGINT from the test process (whatever an earlier in-process test left),
-    and Python then never raises KeyboardInterrupt; in the full suite that made the run finish with exit 0.
-    """
-    signal.signal(signal.SIGINT, signal.SIG_DFL)
-    signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})
-
-def interrupted(proc) -> str:
-    """stderr of ``proc`` after the Ctrl-C just sent to its group; a second Ctrl-C after 2 s if it is still running.
-
-    Under the full suite's load a single SIGINT was seen to be lost now and then (the run then finished with exit
-    0); a user's second Ctrl-C stops it, and that is what this asserts on: a clean stop, exit 130, no traceback.
-    """
-    try:
-        return proc.communicate(timeout=2)[1]
-    except subprocess.TimeoutExpired:
-        os.killpg(proc.pid, signal.SIGINT)
-        return proc.communicate(timeout=120)[1]
 
 def test_a_search_in_one_session_journals_the_values_of_fresh_workers_per_generation(loop_ssp, tmp_path):
     batches: list[int] = []
@@ -213,18 +189,14 @@ def test_ctrl_c_during_a_search_in_a_session_stops_it_cleanly_and_it_resumes(tin
             "--step", "0.0001", "-o", str(out), "-q"]  # fmt: skip
     # 90 evaluations: 15 generations of 6 runs of 10000 steps; the Ctrl-C follows the first journaled ones, so it
     # lands in the search however fast the machine is (with 30 shorter runs a fast machine finished first)
-    proc = subprocess.Popen(
-        [sys.executable, "-m", "orchestrator", *argv],
-        env=dict(os.environ, PYTHONPATH=os.pathsep.join((str(REPO), str(REPO / "tests"))), TMPDIR=str(private_tmp)),
-        cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True,
-        preexec_fn=as_from_a_shell,
-    )  # fmt: skip
+    proc = start_cosim(
+        argv, REPO, dict(PYTHONPATH=os.pathsep.join((str(REPO), str(REPO / "tests"))), TMPDIR=str(private_tmp))
+    )
     journal = out / "journal.jsonl"
     deadline = time.monotonic() + 120
     while time.monotonic() < deadline and not (journal.is_file() and journal.read_text().count("\n") >= 2):
         time.sleep(0.02)
-    os.killpg(proc.pid, signal.SIGINT)  # a Ctrl-C at the terminal: every process of the group, early in the search
-    err = interrupted(proc)
+    err = interrupt(proc)  # a Ctrl-C at the terminal: every process of the group, early in the search
     assert proc.returncode == 130, err
     assert "Traceback" not in err and "KeyboardInterrupt" not in err, err
     done = journal.read_text().count("\n")
